@@ -1,4 +1,4 @@
-"""The example plugins in plugins/, installed (CI installs every plugins/*/ editable),
+"""The example plugins in plugins/, installed (the README's install command installs both editable),
 seen and run through the host: `srlplan plugins --json`, load_body, and their own
 test suites, collected here on purpose (the root pytest config only collects tests/,
 so each plugin's tests run once, from its own folder with its own config)."""
@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from importlib.metadata import PackageNotFoundError, distribution
 from pathlib import Path
 
 import pytest
@@ -18,19 +17,10 @@ EXAMPLES = {  # distribution -> (kind, entry-point name, folder)
     "srlplan-parametric-body": ("bodies", "parametric", ROOT / "plugins" / "srlplan-parametric-body"),
     "srlplan-dynamixel-u2d2": ("hardware", "dynamixel-u2d2", ROOT / "plugins" / "srlplan-dynamixel-u2d2"),
 }
-HINT = "install the example plugins first: for p in plugins/*/; do pip install -e $p; done"
 
 
-def _installed(dist: str) -> None:
-    try:
-        distribution(dist)
-    except PackageNotFoundError:
-        pytest.fail(f"{dist} is not installed; {HINT}")
-
-
+@pytest.mark.needs_plugin(*EXAMPLES)
 def test_cli_lists_the_installed_examples_as_ok():
-    for dist in EXAMPLES:
-        _installed(dist)
     proc = subprocess.run([sys.executable, "-m", "srlplan", "plugins", "--json"],
                           capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
@@ -43,8 +33,8 @@ def test_cli_lists_the_installed_examples_as_ok():
         assert rows[builtin]["package"] == "srlplan" and rows[builtin]["status"] == "ok"
 
 
+@pytest.mark.needs_plugin("srlplan-parametric-body")
 def test_parametric_body_through_the_host_loader():
-    _installed("srlplan-parametric-body")
     from srlplan.body import hand_positions, load_body
 
     tall = load_body("parametric:stature_m=1.90,sex=male")
@@ -55,9 +45,9 @@ def test_parametric_body_through_the_host_loader():
     assert hand_positions(tall, "left", q)[0, 2] == pytest.approx(k * hand_positions(avg, "left", q)[0, 2])
 
 
-@pytest.mark.parametrize("dist", sorted(EXAMPLES))
+@pytest.mark.parametrize("dist", [pytest.param(d, marks=pytest.mark.needs_plugin(d))
+                                  for d in sorted(EXAMPLES)])
 def test_example_plugin_own_test_suite_passes(dist):
-    _installed(dist)
     folder = EXAMPLES[dist][2]
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests"],
                           capture_output=True, text=True, timeout=300, cwd=folder)
@@ -81,10 +71,10 @@ def _run_cli(plan, *args, stdin=""):
     return json.loads(proc.stdout[proc.stdout.index("{"):])
 
 
+@pytest.mark.needs_plugin("srlplan-dynamixel-u2d2")
 def test_cli_runs_a_plan_on_the_dynamixel_plugin_with_keyboard_then_replay(floor_pick_plan, tmp_path):
     """`srlplan run --hardware dynamixel-u2d2 --port emulated`: keyboard keys from stdin
     (a pipe, not a tty) record a run; the replay interface plays its log back."""
-    _installed("srlplan-dynamixel-u2d2")
     log1, log2 = tmp_path / "keys.jsonl", tmp_path / "replay.jsonl"
     first = _run_cli(floor_pick_plan, "--hardware", "dynamixel-u2d2", "--port", "emulated",
                      "--interface", "keyboard", "--interface-opt", "key_timeout_s=1.0",
