@@ -173,9 +173,9 @@ class DeviceEmulator:
     def __init__(self, **options):
         self.options = validate_options(EmulatorOptions, options, "<emulate>")
         o = self.options
-        from srlplan.plugins import load_module_spec
+        from srlplan.modules.resolve import resolve_modules
 
-        specs = [load_module_spec(k, source="<emulate>", field="modules") for k in o.modules]
+        specs = resolve_modules(o.modules, source="<emulate>")
         self.n = 3 * len(specs)
         self.theta_min, self.theta_max, self.dtheta_max = motor_limits(specs)
         params = o.servo or ServoParams.for_modules(specs)

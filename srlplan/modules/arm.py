@@ -30,6 +30,6 @@ class ArmModel(BaseModel):
 
     def specs(self) -> list[ModuleSpec]:
         """Resolve module kinds to specs (built-in or plugin)."""
-        from srlplan.plugins import load_module_spec
+        from srlplan.modules.resolve import resolve_modules
 
-        return [load_module_spec(kind) for kind in self.modules]
+        return resolve_modules(self.modules)

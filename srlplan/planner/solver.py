@@ -44,17 +44,14 @@ import numpy as np
 
 from srlplan.errors import SrlplanInputError
 from srlplan.modules.payload import stack_capacity, worn_mass
+from srlplan.modules.resolve import resolve_modules
 from srlplan.planner.autonomy import AutonomyChoice, select_autonomy
 from srlplan.planner.load import LoadedTask
 from srlplan.planner.regions import SAMPLES_PER_REGION, apply, sample_region, task_to_wearer
+from srlplan.workspace import workspace_set
+from srlplan.workspace.sets import eq2_masks, geometry_key
 
 SETS = ("H", "R", "A", "C", "E_NV")
-
-
-def _eq2(r: np.ndarray, h: np.ndarray, v: np.ndarray) -> dict[str, np.ndarray]:
-    """Membership in the SETS from R, H and V membership (Eq. 2): A = R u H,
-    C = R n H, E_NV = R minus (E_V u H) = R n not H n not V."""
-    return {"H": h, "R": r, "A": r | h, "C": r & h, "E_NV": r & ~h & ~v}
 
 
 @dataclass
@@ -138,11 +135,6 @@ def module_mixes(inventory: dict[str, int], n: int, specs: dict[str, Any]) -> li
     return out
 
 
-def _geometry_key(specs) -> tuple:
-    return tuple((s.plate_side, s.link, s.plate_offset, s.theta_min_deg, s.theta_max_deg)
-                 for s in specs)
-
-
 WorkspaceFn = Callable[[Any, str, tuple[str, ...], list], Any]
 
 
@@ -150,8 +142,6 @@ def _default_workspace_fn(body, placement: str, modules: tuple[str, ...], specs:
     """The analysis engine's sets (it caches on disk). The resolved specs are passed
     (workspace_set accepts specs as well as kind names) so that plugin
     entry points are not listed again for every candidate."""
-    from srlplan.workspace import workspace_set
-
     return workspace_set(body, placement, tuple(specs))
 
 
@@ -193,16 +183,14 @@ class Evaluator:
 
     def specs(self, modules: Sequence[str]) -> list:
         """Module specs of a stack (resolved once per kind through the plugin registry)."""
-        from srlplan.plugins import load_module_spec
-
-        for k in modules:
-            if k not in self._specs:
-                self._specs[k] = load_module_spec(k)
+        new = [k for k in dict.fromkeys(modules) if k not in self._specs]
+        if new:
+            self._specs.update(zip(new, resolve_modules(new)))
         return [self._specs[k] for k in modules]
 
     def workspace(self, placement: str, modules: tuple[str, ...]):
         specs = self.specs(modules)
-        key = (placement, _geometry_key(specs))
+        key = (placement, geometry_key(specs))
         if key not in self._ws:
             self._ws[key] = self.workspace_fn(self.task.body, placement, tuple(modules), specs)
         return self._ws[key]
@@ -214,13 +202,19 @@ class Evaluator:
             self._hv = (pts_W, ws.contains("H", pts_W), ws.contains("V", pts_W))
         return self._hv[1], self._hv[2]
 
+    def membership(self, ws, pts_W: np.ndarray) -> dict[str, np.ndarray]:
+        """Membership of ``pts_W`` in H, R and the sets of Eq. 2 (srlplan.workspace.eq2_masks)."""
+        in_r = ws.contains("R", pts_W)
+        in_h, in_v = self.human_and_vision(ws, pts_W)
+        return {"H": in_h, "R": in_r, **eq2_masks(in_r, in_h, in_v)}
+
     def evaluate(self, placement: str, modules: tuple[str, ...], pts_W: np.ndarray | None = None,
                  counts: np.ndarray | None = None) -> Candidate:
         if pts_W is None:
             pts_W, counts = self.points_W()
         ws = self.workspace(placement, modules)
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        member = _eq2(ws.contains("R", pts_W), *self.human_and_vision(ws, pts_W))
+        member = self.membership(ws, pts_W)
         share = {s: np.add.reduceat(member[s].astype(float), starts) / counts for s in SETS}
         names = [r.name for r in self.spec.regions]
         per_region = {nm: {s: float(share[s][i]) for s in SETS} for i, nm in enumerate(names)}
@@ -257,7 +251,7 @@ class Evaluator:
         if stack_capacity(self.specs(modules)) < self.payload_required:
             return False
         ws = self.workspace(placement, modules)
-        member = _eq2(ws.contains("R", pts_W), *self.human_and_vision(ws, pts_W))
+        member = self.membership(ws, pts_W)
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
 
         def share(name: str) -> np.ndarray:

@@ -1,31 +1,35 @@
-"""The augmentation table of ``srlplan analyze``: every placement x n (Fig. 2B, 2C).
+"""The two methods behind one call, and the augmentation table of ``srlplan analyze``.
 
-Paper, Results "Human Augmentation Analysis" and "Reconfiguration Strategy":
-r_e, r_ev, r_c (Eq. 1) and w_C, w_EV, w_ENV (Eq. 3) for the Robogami Third Arm
-with n = 1..N strong modules on each attachment site. For the volumetric
-method one recursion (srlplan.workspace.robot) serves every n and every
-placement; a placement only moves the voxel centres (T_WB).
+* :func:`workspace_set`: the sets of Eq. 2 for one body, placement and stack, with
+  the ``volumetric`` method (srlplan.workspace.volumetric) or the ``paper``'s
+  (srlplan.workspace.paper); both return a srlplan.workspace.sets.WorkspaceSet.
+* :func:`analyze`: every placement x n (Fig. 2B, 2C). Paper, Results "Human
+  Augmentation Analysis" and "Reconfiguration Strategy": r_e, r_ev, r_c (Eq. 1)
+  and w_C, w_EV, w_ENV (Eq. 3) for the Robogami Third Arm with n = 1..N strong
+  modules on each attachment site. For the volumetric method one recursion
+  (srlplan.workspace.robot) serves every n and every placement; a placement only
+  moves the voxel centres (T_WB).
 """
 
 from __future__ import annotations
 
 import threading
-
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 from pydantic import BaseModel
+from threadpoolctl import threadpool_limits
 
-from srlplan.workspace.sets import (
-    VOLUME_NAMES,
-    human_set,
+from srlplan.errors import SrlplanInputError
+from srlplan.modules.resolve import resolve_modules
+from srlplan.workspace.sets import METHODS, VOLUME_NAMES, WorkspaceSet, placement_pose
+from srlplan.workspace.volumetric import (
     VolumetricParams,
-    _volumetric,
-    placement_pose,
-    resolve_modules,
+    human_set,
     robot_chain,
-    workspace_set,
+    volumetric_workspace_set,
 )
 
 MAX_MODULES = 10
@@ -61,8 +65,6 @@ def _blas_single_threaded() -> Iterator[None]:
     OpenBLAS never splits across threads, so every element is the same kernel's result
     and the grids are bitwise unchanged.
     """
-    from threadpoolctl import threadpool_limits
-
     with threadpool_limits(limits=1, user_api="blas"):
         yield
 
@@ -73,6 +75,33 @@ def _row(ws) -> dict:
             "volumes": {k: float(ws.volumes[k]) for k in VOLUME_NAMES},
             **{k: float(rat[k]) for k in ("r_e", "r_ev", "r_c", "w_C", "w_EV", "w_ENV")},
             "rel_error": float(ws.rel_error)}
+
+
+def workspace_set(body, placement: str, modules: tuple[str, ...] | Sequence[str],
+                  method: str = "volumetric", params: BaseModel | None = None,
+                  progress=None) -> WorkspaceSet:
+    """The sets of Eq. 2 for ``body`` (a BodySpec), a named placement and a module stack.
+
+    Args:
+        modules: module kinds, base first (built-in or ``srlplan.modules`` plugins), or specs.
+        method: ``volumetric`` (converged voxel sets) or ``paper`` (the paper's
+            sampling + k-d tree + convex hull method).
+        params: :class:`VolumetricParams` or :class:`srlplan.workspace.paper.PaperParams`.
+    """
+    if method not in METHODS:
+        raise SrlplanInputError("<cli>", "method", f"unknown method {method!r}; expected one of "
+                                f"{', '.join(METHODS)}")
+    modules = tuple(modules)
+    specs = resolve_modules(modules)
+    if method == "paper":
+        # lazy: start-up time (scipy.optimize and scipy.spatial, ~0.4 s, only for --method paper)
+        from srlplan.workspace.paper import PaperParams, paper_workspace_set
+
+        return paper_workspace_set(body, placement, specs, modules,
+                                   params if params is not None else PaperParams())
+    return volumetric_workspace_set(body, placement, specs, modules,
+                                    params if params is not None else VolumetricParams(),
+                                    progress=progress)
 
 
 def analyze(body, placements: Sequence[str], ns: Sequence[int], method: str = "volumetric",
@@ -104,8 +133,6 @@ def analyze(body, placements: Sequence[str], ns: Sequence[int], method: str = "v
         # The fine R chain is about half of the work; R coarse and both H levels the other
         # half. numpy releases the GIL in the heavy array operations, so two threads use
         # both cores of a 2-core machine (each result is cached; the order is irrelevant).
-        from concurrent.futures import ThreadPoolExecutor
-
         coarse = params.coarse()
 
         def rest():
@@ -123,7 +150,8 @@ def analyze(body, placements: Sequence[str], ns: Sequence[int], method: str = "v
 
             def row(job: tuple[str, int]) -> dict:  # rows are independent, each cached apart
                 p, n = job
-                return _row(_volumetric(body, p, specs[:n], (kind,) * n, params, levels))
+                return _row(volumetric_workspace_set(body, p, specs[:n], (kind,) * n, params,
+                                                     levels))
 
             for r in pool.map(row, [(p, n) for p in placements for n in ns]):  # in order
                 result.rows.append(r)

@@ -13,8 +13,9 @@ Our reading, step by step (docs/fidelity.md):
 * H: ``human_samples`` uniform joint samples split over both arms
   (srlplan.body.sample_hand_points); R: ``robot_samples`` uniform motor-angle
   samples of the whole stack, the tip (top face of the last module) mapped to W.
-* An R point is in C when an H point lies within the threshold d
-  (scipy.spatial.cKDTree); the others are E_V when in V, else E_NV.
+* An R point is in H when an H point lies within the threshold d
+  (scipy.spatial.cKDTree); Eq. 2 (srlplan.workspace.sets.eq2_masks) then puts
+  it in C, else in E_V when in V, else in E_NV.
 * Volumes are convex hulls (scipy.spatial.ConvexHull). |H| = |hull(left)| +
   |hull(right)| - |hull(left) n hull(right)| (the hull intersection by
   scipy.spatial.HalfspaceIntersection), |R| = |hull(R)| ("the actual robot
@@ -36,8 +37,9 @@ from pydantic import BaseModel, ConfigDict, Field
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError, cKDTree
 
+from srlplan.body import in_visual_field, sample_hand_points
 from srlplan.modules.kinematics import arm_transforms
-from srlplan.workspace.sets import WorkspaceSet, placement_pose
+from srlplan.workspace.sets import PARTS, WorkspaceSet, eq2_masks, placement_pose
 
 
 class PaperParams(BaseModel):
@@ -85,8 +87,6 @@ def _hull_intersection_volume(a: np.ndarray, b: np.ndarray) -> float:
 
 def paper_point_clouds(body, placement: str, specs, params: PaperParams):
     """(H_left, H_right, R_W): the sampled point clouds in W."""
-    from srlplan.body import sample_hand_points
-
     rng = np.random.default_rng(params.seed)
     h = sample_hand_points(body, params.human_samples // 2, rng, "uniform")
     half = len(h) // 2
@@ -101,8 +101,6 @@ def paper_point_clouds(body, placement: str, specs, params: PaperParams):
 def paper_workspace_set(body, placement: str, specs, modules: tuple[str, ...],
                         params: PaperParams) -> WorkspaceSet:
     """Eq. 2 with the paper's method (see the module docstring)."""
-    from srlplan.body import in_visual_field
-
     hl, hr, r = paper_point_clouds(body, placement, specs, params)
     hpts = np.vstack([hl, hr])
     tree_h = cKDTree(hpts)
@@ -111,9 +109,10 @@ def paper_workspace_set(body, placement: str, specs, modules: tuple[str, ...],
     in_v = in_visual_field(body, r)
     vol_r = hull_volume(r)
     best = None
+    in_r = np.ones(len(r), dtype=bool)
     for d in spacing * THRESHOLD_LADDER:
-        in_h = dist <= d
-        parts = (hull_volume(r[in_h]), hull_volume(r[~in_h & in_v]), hull_volume(r[~in_h & ~in_v]))
+        masks = eq2_masks(in_r, dist <= d, in_v)
+        parts = tuple(hull_volume(r[masks[k]]) for k in PARTS)
         dev = abs(sum(parts) - vol_r) / vol_r if vol_r > 0 else 0.0
         if best is None or dev < best[0] - 1e-12:
             best = (dev, d, parts)

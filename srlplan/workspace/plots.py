@@ -111,7 +111,7 @@ def write_view(ws, path: str | Path) -> Path:
             cloud = trimesh.PointCloud(pts, colors=np.tile(rgb + [255], (len(pts), 1)))
             scene.add_geometry(cloud, node_name=name, geom_name=name)
     # the arm at its nominal pose: every module extended, a straight segment along z_B
-    from srlplan.workspace.sets import resolve_modules
+    from srlplan.modules.resolve import resolve_modules
 
     length = sum(s.max_length for s in resolve_modules(ws.modules))
     axis = trimesh.creation.cylinder(radius=0.03, segment=[[0, 0, 0], [0, 0, length]])

@@ -1,4 +1,4 @@
-"""The sets of Eq. 2 (H, R, V, A, C, E_V, E_NV), their volumes and the ratios of Eq. 1 and 3.
+"""The sets of Eq. 2 (H, R, V, A, C, E_V, E_NV), the result type, and the ratios of Eq. 1 and 3.
 
 Paper, Results "Human Augmentation Analysis":
 
@@ -6,16 +6,15 @@ Paper, Results "Human Augmentation Analysis":
     r_e = |A| / |H|,  r_ev = |E_V u H| / |H|,  r_c = |C| / |H|                (Eq. 1)
     w_i = |i| / |R|,  i in {C, E_V, E_NV},  sum_i w_i = 1                      (Eq. 3)
 
-Method ``volumetric`` (default): R_n is a voxel set in the arm base frame B
-(srlplan.workspace.robot), H a voxel set in W (srlplan.workspace.human), V the
-body's :func:`srlplan.body.in_visual_field`. A placement is only the rigid
-transform T_WB: the centres of R's voxels are mapped into W and classified by H
-and V, so |R| = |C| + |E_V| + |E_NV| holds exactly and the w_i sum to 1.
-Everything is also computed with R's resolution halved and with H's halved; the
-volumes are the fine values and every volume carries an error estimate from the
-two halvings (:func:`_combine`, docs/fidelity.md).
+Eq. 2 is written once, :func:`eq2_masks`; point membership
+(:meth:`WorkspaceSet.contains`), the volumes of both methods and the planner's
+coverages all classify through it. What makes two module stacks the same
+workspace is written once too, :func:`module_geometry`.
 
-Method ``paper``: srlplan.workspace.paper.
+The two methods that produce a :class:`WorkspaceSet`:
+``volumetric`` (default, srlplan.workspace.volumetric) and ``paper``
+(srlplan.workspace.paper); :func:`srlplan.workspace.workspace_set` chooses
+between them (srlplan.workspace.analysis).
 """
 
 from __future__ import annotations
@@ -25,100 +24,39 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
+from srlplan.body import in_visual_field
 from srlplan.errors import SrlplanInputError
 from srlplan.modules.types import ModuleSpec
-from srlplan.workspace import cache
-from srlplan.workspace.human import human_workspace
 from srlplan.workspace.occupancy import Occupancy
-from srlplan.workspace.robot import robot_workspaces
 
 SET_NAMES = ("H", "R", "V", "A", "C", "E_V", "E_NV")
 VOLUME_NAMES = ("H", "R", "A", "C", "E_V", "E_NV")
+PARTS = ("C", "E_V", "E_NV")
+"""The disjoint parts of R (Eq. 2)."""
 Method = Literal["volumetric", "paper"]
 METHODS: tuple[str, ...] = ("volumetric", "paper")
 
 
-class VolumetricParams(BaseModel):
-    """Resolution of the volumetric method (the fine level; the coarse one halves it)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    robot_resolution: int = Field(64, ge=8, description="Voxels along the longest box axis of each R_n.")
-    pose_samples: int = Field(13, ge=2, description="Motor-angle grid per axis on the faces of the motor box (interior: (m+1)//2).")
-    human_pitch: float = Field(0.01, gt=0, description="Voxel edge of H [m].")
-    human_samples: int = Field(40, ge=4, description="Joint-grid points per shoulder axis and along the elbow.")
-
-    def coarse(self) -> VolumetricParams:
-        return VolumetricParams(robot_resolution=max(self.robot_resolution // 2, 8),
-                                pose_samples=self.pose_samples,
-                                human_pitch=2 * self.human_pitch,
-                                human_samples=max(self.human_samples * 3 // 4, 4))
+def eq2_masks(in_R: np.ndarray, in_H: np.ndarray, in_V: np.ndarray) -> dict[str, np.ndarray]:
+    """Eq. 2 for points given their membership in R, H and V (bool arrays of one shape):
+    A = R u H, C = R n H, E_V = (R \\ H) n V, E_NV = R \\ (E_V u H) = R n not H n not V.
+    C, E_V and E_NV partition R."""
+    outside_h = in_R & ~in_H
+    return {"A": in_R | in_H, "C": in_R & in_H, "E_V": outside_h & in_V,
+            "E_NV": outside_h & ~in_V}
 
 
-def _geometry(spec: ModuleSpec) -> dict:
-    """What determines a module's workspace (mass and torque do not)."""
+def module_geometry(spec: ModuleSpec) -> dict:
+    """What determines a module's workspace (mass and torque do not): stacks whose modules
+    agree on these share one R (cache keys, the planner's workspace memo)."""
     return spec.model_dump(include={"plate_side", "link", "plate_offset", "theta_min_deg",
                                     "theta_max_deg"})
 
 
-def resolve_modules(modules: Sequence[str] | Sequence[ModuleSpec]) -> list[ModuleSpec]:
-    """Module kinds (built-in or plugin names) or specs -> specs."""
-    from srlplan.plugins import load_module_spec
-
-    if len(modules) == 0:
-        raise SrlplanInputError("<cli>", "modules", "an arm needs at least one module")
-    return [m if isinstance(m, ModuleSpec) else load_module_spec(m) for m in modules]
-
-
-def robot_chain(specs: Sequence[ModuleSpec], resolution: int, pose_samples: int,
-                progress: Callable[[], None] | None = None) -> list[Occupancy]:
-    """R of every suffix of ``specs`` (element j: the last j+1 modules), from the cache
-    where possible; every level is cached under the geometry of its suffix."""
-    specs = list(specs)
-    n = len(specs)
-    keys = [_level_key(specs[n - 1 - j:], resolution, pose_samples) for j in range(n)]
-    levels: list[Occupancy | None] = [None] * n
-    start = -1
-    for j in range(n - 1, -1, -1):
-        data = cache.load(keys[j])
-        if data is not None:
-            levels[j] = Occupancy.from_npz(data)
-            start = j
-            break
-    for j in range(start):
-        data = cache.load(keys[j])
-        levels[j] = Occupancy.from_npz(data) if data is not None else None
-    todo = specs[: n - 1 - start]
-    if progress is not None:
-        for _ in range(start + 1):
-            progress()
-    new = robot_workspaces(todo, resolution, pose_samples,
-                           start=levels[start] if start >= 0 else None, progress=progress)
-    for k, occ in enumerate(new):
-        j = start + 1 + k
-        levels[j] = occ
-        cache.store(keys[j], occ.arrays())
-    if any(lv is None for lv in levels):  # a shorter suffix missing from the cache
-        missing = robot_workspaces(specs, resolution, pose_samples)
-        for j, occ in enumerate(missing):
-            if levels[j] is None:
-                levels[j] = occ
-                cache.store(keys[j], occ.arrays())
-    return levels  # type: ignore[return-value]
-
-
-def human_set(body, pitch: float, samples: int) -> Occupancy:
-    """H for ``body`` (cached by the body spec and the resolution)."""
-    key = cache.content_key("H", {"body": body.model_dump(mode="json"), "pitch": pitch,
-                                  "samples": samples})
-    data = cache.load(key)
-    if data is not None:
-        return Occupancy.from_npz(data)
-    occ = human_workspace(body, pitch, samples, samples)
-    cache.store(key, occ.arrays())
-    return occ
+def geometry_key(specs: Sequence[ModuleSpec]) -> tuple:
+    """Hashable form of the stack's :func:`module_geometry`, base first."""
+    return tuple(tuple(module_geometry(s).items()) for s in specs)
 
 
 def placement_pose(body, placement: str) -> np.ndarray:
@@ -128,22 +66,6 @@ def placement_pose(body, placement: str) -> np.ndarray:
                                 f"unknown placement {placement!r} for body {body.name!r}; "
                                 f"expected one of {', '.join(body.placements)}")
     return np.asarray(body.placements[placement].pose(), dtype=float)
-
-
-def classify_volumes(body, H: Occupancy, R: Occupancy, T_WB: np.ndarray) -> dict[str, float]:
-    """Volumes of Eq. 2 from the voxel sets: R's voxel centres mapped into W and
-    classified by H and V (Eq. 2), so |R| = |C| + |E_V| + |E_NV| exactly."""
-    from srlplan.body import in_visual_field
-
-    c = R.points() @ T_WB[:3, :3].T + T_WB[:3, 3]
-    in_h = H.contains(c)
-    in_v = in_visual_field(body, c)
-    dv = R.pitch ** 3
-    vol = {"H": H.volume, "R": len(c) * dv, "C": float(np.count_nonzero(in_h)) * dv,
-           "E_V": float(np.count_nonzero(~in_h & in_v)) * dv,
-           "E_NV": float(np.count_nonzero(~in_h & ~in_v)) * dv}
-    vol["A"] = vol["H"] + vol["R"] - vol["C"]
-    return vol
 
 
 def ratios_from_volumes(v: dict[str, float]) -> dict[str, float]:
@@ -195,8 +117,6 @@ class WorkspaceSet:
         if name not in SET_NAMES:
             raise ValueError(f"unknown set {name!r}; expected one of {', '.join(SET_NAMES)}")
         pts = np.asarray(pts_W, dtype=float).reshape(-1, 3)
-        from srlplan.body import in_visual_field
-
         if name == "V":
             return in_visual_field(self.body, pts)
         h = self._member("H", pts)
@@ -205,122 +125,4 @@ class WorkspaceSet:
         r = self._member("R", pts)
         if name == "R":
             return r
-        if name == "A":
-            return r | h
-        if name == "C":
-            return r & h
-        v = in_visual_field(self.body, pts)
-        return r & ~h & v if name == "E_V" else r & ~h & ~v
-
-
-def _rel_error(vol: dict[str, float], err: dict[str, float]) -> float:
-    rel = [err[k] / vol[k] for k in ("H", "R", "A") if vol[k] > 0]
-    if vol["R"] > 0:
-        rel += [err[k] / vol["R"] for k in ("C", "E_V", "E_NV")]
-    return float(max(rel)) if rel else 0.0
-
-
-PARTS = ("C", "E_V", "E_NV")
-
-
-def _combine(vf: dict, vc: dict, vh: dict) -> tuple[dict[str, float], dict[str, float]]:
-    """Volumes and error estimates from the fine level ``vf``, the level with R's
-    resolution halved ``vc`` and the one with H's halved ``vh``.
-
-    R (anti-aliased centre rule, srlplan.workspace.robot) shows no systematic
-    trend with resolution and H (exact centre rule on its boundary band) converges,
-    so the volumes are the fine values: no extrapolation (without a first-order
-    term it would only double the noise; docs/fidelity.md, convergence table). Errors: |R_f - R_c| for |R|, |H_f - H_c| for |H|, and for each w_i
-    the change when either resolution is halved, times |R|.
-    """
-    def w(v):
-        return {k: v[k] / v["R"] if v["R"] > 0 else 0.0 for k in PARTS}
-
-    R = vf["R"]
-    wf, wc, wh = w(vf), w(vc), w(vh)
-    vol = {"H": vf["H"], "R": R, **{k: wf[k] * R for k in PARTS}}
-    vol["A"] = vol["H"] + vol["R"] - vol["C"]
-    err = {"H": abs(vf["H"] - vh["H"]), "R": abs(vf["R"] - vc["R"]),
-           **{k: (abs(wf[k] - wc[k]) + abs(wf[k] - wh[k])) * R for k in PARTS}}
-    err["A"] = err["H"] + err["R"] + err["C"]
-    return vol, err
-
-
-def _level_key(specs: Sequence[ModuleSpec], resolution: int, pose_samples: int) -> str:
-    return cache.content_key("R", {"geometry": [_geometry(s) for s in specs],
-                                   "resolution": resolution, "pose_samples": pose_samples})
-
-
-def robot_set(specs: Sequence[ModuleSpec], resolution: int, pose_samples: int,
-              progress=None) -> Occupancy:
-    """R of the stack ``specs`` in B (one cache read when warm)."""
-    data = cache.load(_level_key(specs, resolution, pose_samples))
-    if data is not None:
-        return Occupancy.from_npz(data)
-    return robot_chain(specs, resolution, pose_samples, progress)[len(specs) - 1]
-
-
-def _volumetric(body, placement: str, specs: list[ModuleSpec], modules: tuple[str, ...],
-                params: VolumetricParams, levels: dict[str, list[Occupancy]] | None = None,
-                progress=None) -> WorkspaceSet:
-    """``levels`` (optional): precomputed suffix chains {"fine": [...], "coarse": [...]} whose
-    element len(specs) - 1 is R of this stack (a longer homogeneous chain serves every n)."""
-    T = placement_pose(body, placement)
-    n = len(specs)
-    res = {"fine": params, "coarse": params.coarse()}
-
-    def sets(tag: str) -> tuple[Occupancy, Occupancy]:
-        p = res[tag]
-        R = (levels[tag][n - 1] if levels else
-             robot_set(specs, p.robot_resolution, p.pose_samples, progress))
-        return human_set(body, p.human_pitch, p.human_samples), R
-
-    key = cache.content_key("volumes", {"body": body.model_dump(mode="json"),
-                                        "placement": placement, "params": params.model_dump(),
-                                        "geometry": [_geometry(s) for s in specs]})
-    data = cache.load(key)
-    H_f, R_f = sets("fine")
-    if data is not None:
-        vf, vc, vh = (dict(zip(VOLUME_NAMES, data[k].tolist())) for k in ("fine", "coarse", "hcoarse"))
-    else:
-        H_c, R_c = sets("coarse")
-        vf = classify_volumes(body, H_f, R_f, T)
-        vc = classify_volumes(body, H_f, R_c, T)      # R's resolution halved, same H
-        vh = classify_volumes(body, H_c, R_f, T)      # H's resolution halved, same R
-        cache.store(key, {k: np.array([v[x] for x in VOLUME_NAMES])
-                          for k, v in (("fine", vf), ("coarse", vc), ("hcoarse", vh))})
-    vol, err = _combine(vf, vc, vh)
-    T_BW = np.linalg.inv(T)
-
-    def member(name: str, pts: np.ndarray) -> np.ndarray:
-        if name == "H":
-            return H_f.contains(pts)
-        return R_f.contains(pts @ T_BW[:3, :3].T + T_BW[:3, 3])
-
-    return WorkspaceSet(body, placement, modules, "volumetric", T, vol, err,
-                        _rel_error(vol, err), member, R_occupancy=R_f)
-
-
-def workspace_set(body, placement: str, modules: tuple[str, ...] | Sequence[str],
-                  method: str = "volumetric", params: BaseModel | None = None,
-                  progress=None) -> WorkspaceSet:
-    """The sets of Eq. 2 for ``body`` (a BodySpec), a named placement and a module stack.
-
-    Args:
-        modules: module kinds, base first (built-in or ``srlplan.modules`` plugins).
-        method: ``volumetric`` (converged voxel sets) or ``paper`` (the paper's
-            sampling + k-d tree + convex hull method).
-        params: :class:`VolumetricParams` or ``srlplan.workspace.paper.PaperParams``.
-    """
-    if method not in METHODS:
-        raise SrlplanInputError("<cli>", "method", f"unknown method {method!r}; expected one of "
-                                f"{', '.join(METHODS)}")
-    modules = tuple(modules)
-    specs = resolve_modules(modules)
-    if method == "paper":
-        from srlplan.workspace.paper import PaperParams, paper_workspace_set
-
-        return paper_workspace_set(body, placement, specs, modules,
-                                   params if params is not None else PaperParams())
-    return _volumetric(body, placement, specs, modules,
-                       params if params is not None else VolumetricParams(), progress=progress)
+        return eq2_masks(r, h, in_visual_field(self.body, pts))[name]
