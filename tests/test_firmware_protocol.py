@@ -55,6 +55,10 @@ def _golden() -> list[tuple[str, bytes]]:
         ("joint_command_36", P.encode(P.JointCommandMsg(np.zeros(36), 0.25 * np.arange(36)), 7)),
         ("config_36", P.encode(P.Config(1, 0x010203, 25, 200, 0.0625 * np.arange(36),
                                         np.full(36, 1.5), np.zeros(36)), 8)),
+        ("imu_subscribe", P.encode(P.ImuSubscribe(100), 9)),
+        ("mount_imu", P.encode(P.MountImuMsg(4000000, P.ImuStatus.OK,
+                                             np.array([0.70710677, 0.0, 0.70710677, 0.0], f),
+                                             np.array([0.25, -0.5, 0.0])), 10)),
     ]
 
 
@@ -102,6 +106,11 @@ def _describe(msg, seq: int) -> str:
                 f"n={msg.theta.size} theta={_bits(msg.theta)} dtheta={_bits(msg.dtheta)}")
     elif isinstance(msg, P.JoystickMsg):
         body = f" t_us={msg.t_us} connected={msg.connected} angles={_bits(msg.angles)}"
+    elif isinstance(msg, P.ImuSubscribe):
+        body = f" rate_hz={msg.rate_hz}"
+    elif isinstance(msg, P.MountImuMsg):
+        body = (f" t_us={msg.t_us} status={msg.status} quat_wxyz={_bits(msg.quat_wxyz)}"
+                f" omega={_bits(msg.omega)}")
     else:
         body = (f" code={msg.code} motor={msg.motor} ref_seq={msg.ref_seq} count={msg.count}"
                 f" value={_bits([msg.value])}")
@@ -113,7 +122,7 @@ def _random_messages(rng: np.random.Generator, k: int):
     for i in range(k):
         n = int(rng.integers(0, P.MAX_MOTORS + 1))
         v = lambda m=n: rng.normal(0.0, 2.0, m).astype(np.float32)  # noqa: E731
-        kind = i % 9
+        kind = i % 11
         if kind == 0:
             msg = P.Hello(1, int(rng.integers(0, 65536)), int(rng.integers(0, 65536)))
         elif kind == 1:
@@ -132,6 +141,10 @@ def _random_messages(rng: np.random.Generator, k: int):
                                   int(rng.integers(0, 256)), v(), v())
         elif kind == 7:
             msg = P.JoystickMsg(int(rng.integers(0, 2**32)), int(rng.integers(0, 2)), v(3))
+        elif kind == 9:
+            msg = P.ImuSubscribe(int(rng.integers(0, 65536)))
+        elif kind == 10:
+            msg = P.MountImuMsg(int(rng.integers(0, 2**32)), int(rng.integers(0, 256)), v(4), v(3))
         else:
             msg = P.FaultMsg(int(rng.integers(1, 12)), int(rng.integers(0, 256)),
                              int(rng.integers(0, 65536)), int(rng.integers(0, 65536)),
@@ -141,7 +154,7 @@ def _random_messages(rng: np.random.Generator, k: int):
 
 
 def test_python_frames_decode_identically_in_cpp(binary, tmp_path):
-    msgs = _random_messages(np.random.default_rng(7), 180)
+    msgs = _random_messages(np.random.default_rng(7), 220)
     wires = [P.encode(m, s) for m, s in msgs]
     src = tmp_path / "frames_py.txt"
     src.write_text("\n".join(w.hex() for w in wires) + "\n")
@@ -208,6 +221,10 @@ def _replay_script(rng: np.random.Generator, n_events: int = 800) -> list[tuple[
             data = P.encode_frame(int(rng.choice([0x20, 0x02, 0x55])), seq, b"\1\2\3")
         elif r < 0.26:
             data = P.encode_frame(P.MsgType.ENABLE, seq, b"\1\1")
+        elif r < 0.28:
+            data = P.encode(P.ImuSubscribe(int(rng.choice([0, 50, 100, 150, 200, 1000]))), seq)
+        elif r < 0.285:
+            data = P.encode_frame(P.MsgType.IMU_SUBSCRIBE, seq, b"\1\2\3")
         elif r < 0.30:
             data = None
         else:
@@ -249,7 +266,7 @@ def test_cpp_device_and_python_emulator_agree(binary, tmp_path):
     emu = DeviceEmulator(modules=["strong", "lightweight"])
     emu._measured = lambda: (np.full(6, 0.8), np.zeros(6))
     dec = P.StreamDecoder()
-    kinds, flags_seen, enabled_once = set(), set(), False
+    kinds, flags_seen, enabled_once, imu_rates = set(), set(), False, set()
     for (t_us, data), line in zip(script, cpp):
         now = t_us * 1e-6
         if data is not None:
@@ -261,6 +278,8 @@ def test_cpp_device_and_python_emulator_agree(binary, tmp_path):
         faults = [P.decode_message(f) for f in frames if f.type == P.MsgType.FAULT]
         fields = dict(kv.split("=", 1) for kv in line.split(" "))
         assert int(fields["flags"]) == emu._flags(), (t_us, line)
+        assert int(fields["imu_hz"]) == emu.imu_rate_hz, (t_us, line)
+        imu_rates.add(emu.imu_rate_hz)
         py_faults = ";".join(f"{f.code}:{f.count}:{f.motor}" for f in faults)
         assert fields["faults"] == py_faults, (t_us, line)
         kinds |= {f.code for f in faults}
@@ -278,3 +297,4 @@ def test_cpp_device_and_python_emulator_agree(binary, tmp_path):
     assert int(F.ENABLED | F.SESSION) in flags_seen                   # tracking
     assert int(F.ENABLED | F.SESSION | F.HOLDING) in flags_seen       # watchdog hold
     assert any(f & F.STOPPED for f in flags_seen)                     # protective stop
+    assert {0, 100, 150, 200} <= imu_rates                            # subscribe, clamp, HELLO

@@ -17,7 +17,15 @@ it would to ``/dev/ttyACM0``. The joints are the project's one servo model,
   latches and a FAULT goes out; within the tolerance it is clamped. The target
   the PID tracks never leaves [theta_min, theta_max];
 * PROTECTIVE_STOP -> hold, latched until ENABLE(on);
-* corrupted frames are dropped and reported (FAULT BAD_FRAME, rate-limited).
+* corrupted frames are dropped and reported (FAULT BAD_FRAME, rate-limited);
+* after IMU_SUBSCRIBE, MOUNT_IMU at the subscribed rate: the orientation of the
+  arm's base plate, R_world_base(t) = R_world_torso(t) R_torso_base, from the
+  simulated wearer (:class:`srlplan.backends.hardware.sim.Wearer`, the Fig. 5B
+  pitch/roll profile or a standing wearer) and the mount pose of the placement
+  (a plan's ``chosen.mount_pose``, or the body's placement). The same wearer
+  pose turns gravity into the base frame: the motors carry the modules' weight
+  and a payload, as on the ``sim`` backend. The wearer's clock starts at the
+  host's first ENABLE.
 
 For fault tests the link can be damaged on purpose (:class:`LinkFaults`) and
 "unplugged" (:meth:`DeviceEmulator.unplug` closes the master). Every hold,
@@ -43,10 +51,12 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from srlplan.backends import protocol as P
 from srlplan.backends.base import motor_limits, validate_options
-from srlplan.backends.hardware.sim import JointServoModel, ServoParams
+from srlplan.backends.hardware.sim import (GRAVITY, JointServoModel, ServoParams, Wearer,
+                                           WearerProfile, gravity_function)
 from srlplan.errors import SrlplanInputError
+from srlplan.geometry import matrix_quat
 
-FIRMWARE_VERSION = (1 << 16) | (0 << 8) | 0   # 1.0.0, same as the firmware sketch
+FIRMWARE_VERSION = (1 << 16) | (1 << 8) | 0   # 1.1.0 (MOUNT_IMU), same as the firmware sketch
 
 
 class JoystickScript(BaseModel):
@@ -94,6 +104,45 @@ class JoystickScript(BaseModel):
         return np.radians([np.interp(tt, w[:, 0], w[:, k]) for k in (1, 2, 3)])
 
 
+class ImuOptions(BaseModel):
+    """The emulated mount IMU: the wearer it is strapped to and where on the body.
+
+    ``mount_pose`` (4x4 T_WB, e.g. a plan's ``chosen.mount_pose``) wins over
+    ``placement`` on ``body``. ``present: false`` emulates a board without an IMU
+    (MOUNT_IMU with status ABSENT).
+    """
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    present: bool = Field(True, description="An IMU is fitted on the mount.")
+    wearer: WearerProfile = Field(default_factory=WearerProfile,
+                                  description="Torso motion (static, or the Fig. 5B profile).")
+    mount_pose: list[list[float]] | None = Field(None, description="T_WB of the mount (4x4).")
+    placement: str = Field("chest", description="Placement on the body when no mount_pose.")
+    body: str = Field("average", description="Body of the placement.")
+
+    @model_validator(mode="after")
+    def _check_pose(self) -> ImuOptions:
+        if self.mount_pose is not None:
+            T = np.asarray(self.mount_pose, dtype=float)
+            if T.shape != (4, 4) or not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6):
+                raise ValueError("mount_pose: expected a 4x4 rigid transform")
+        return self
+
+    def pose(self) -> np.ndarray:
+        """T_WB of the mount on the standing wearer."""
+        if self.mount_pose is not None:
+            return np.asarray(self.mount_pose, dtype=float)
+        from srlplan.body import load_body  # the body package owns placements
+
+        body = load_body(self.body)
+        if self.placement not in body.placements:
+            raise SrlplanInputError("<emulate>", "imu.placement",
+                                    f"body {body.name!r} has no placement {self.placement!r}; "
+                                    f"expected one of {', '.join(sorted(body.placements))}")
+        return np.asarray(body.placements[self.placement].pose(), dtype=float)
+
+
 class EmulatorOptions(BaseModel):
     """Options of :class:`DeviceEmulator` (and of ``srlplan emulate``)."""
 
@@ -113,6 +162,10 @@ class EmulatorOptions(BaseModel):
     fault_report_period_s: float = Field(0.05, gt=0, description="At most one FAULT per code per period.")
     joystick: JoystickScript = Field(default_factory=JoystickScript)
     servo: ServoParams | None = Field(None, description="Servo model (default: from the module types).")
+    imu: ImuOptions = Field(default_factory=ImuOptions)
+    gravity: bool = Field(True, description="Load the motors with the modules' weight (and the "
+                                            "payload's), turned into the base frame by the wearer.")
+    payload_kg: float = Field(0.0, ge=0, le=5.0, description="Mass held at the end effector [kg].")
 
 
 @dataclass
@@ -124,7 +177,9 @@ class LinkFaults:
     ``rx`` is host -> device, ``tx`` device -> host. ``rx_flip_frames``: flip one
     bit in each of the next so many received frames. ``state``: ``normal``,
     ``silent`` (no JOINT_STATE sent) or ``frozen`` (the same JOINT_STATE bytes
-    resent, time not advancing).
+    resent, time not advancing). ``imu``: ``silent`` (no MOUNT_IMU), ``frozen``
+    (the same sample resent), ``corrupt`` (a non-unit quaternion marked OK, as a
+    broken firmware would send), ``backwards`` (sample times going back).
     """
 
     rx_flip: float = 0.0
@@ -135,6 +190,7 @@ class LinkFaults:
     tx_garbage: int = 0
     rx_flip_frames: int = 0
     state: Literal["normal", "silent", "frozen"] = "normal"
+    imu: Literal["normal", "silent", "frozen", "corrupt", "backwards"] = "normal"
 
 
 @dataclass(frozen=True)
@@ -182,6 +238,10 @@ class DeviceEmulator:
         self.servo = JointServoModel(self.n, params, self.theta_min, self.theta_max)
         self.servo.reset(np.clip(np.full(self.n, math.radians(o.initial_theta_deg)),
                                  self.theta_min, self.theta_max))
+        self.wearer = Wearer(o.imu.wearer, o.imu.pose())
+        self._gravity = gravity_function(specs, o.payload_kg) if o.gravity else None
+        self.imu_rate_hz = 0            # MOUNT_IMU subscription (0: none); HELLO ends it
+        self._imu_frozen: bytes | None = None
         self.faults = LinkFaults()
         self.events: list[EmulatorEvent] = []
         self.stats = EmulatorStats()
@@ -243,7 +303,8 @@ class DeviceEmulator:
         return self.slave_path
 
     LINK_FAULTS = ("corrupted_link", "dropped_bytes", "unplugged", "stale_state",
-                   "frozen_state", "garbage_flood")
+                   "frozen_state", "garbage_flood", "imu_silent", "imu_frozen", "imu_corrupt",
+                   "imu_backwards")
 
     def inject(self, kind: str) -> None:
         """Start a link fault now (see :data:`FAULT_KINDS`; ``out_of_range`` and
@@ -269,6 +330,8 @@ class DeviceEmulator:
             f.state = "frozen"
         elif kind == "garbage_flood":
             f.rx_garbage = f.tx_garbage = 400     # bytes per 1 ms tick each way
+        elif kind.startswith("imu_"):
+            f.imu = kind[4:]
         self._event("inject", kind)
 
     def schedule(self, kind: str, after_enable_s: float) -> None:
@@ -333,6 +396,7 @@ class DeviceEmulator:
         last = start
         next_state = start
         next_joy = start
+        next_imu = start
         while self._running and (duration is None or time.monotonic() - start < duration):
             fd = self.master
             timeout = max(0.0, o.tick_s - (time.monotonic() - last))
@@ -351,7 +415,7 @@ class DeviceEmulator:
                 self._receive(now)
                 self._watchdog(now)
                 dt = min(now - last, 0.05)
-                self._physics(dt)
+                self._physics(dt, now)
                 last = now
                 if now >= next_state:
                     next_state = max(next_state + 1.0 / o.state_rate_hz, now)
@@ -361,6 +425,9 @@ class DeviceEmulator:
                     next_joy = max(next_joy + 1.0 / o.joystick_rate_hz, now)
                     if self.session:
                         self._send_joystick(now)
+                if self.imu_rate_hz and now >= next_imu:
+                    next_imu = max(next_imu + 1.0 / self.imu_rate_hz, now)
+                    self._send_imu(now)
                 self._flush_faults(now)
                 self._transmit()
 
@@ -393,7 +460,8 @@ class DeviceEmulator:
 
     #: Frame types the device acts on; any other is UNKNOWN_TYPE (as in device.cpp).
     HANDLED = frozenset({P.MsgType.HELLO, P.MsgType.HEARTBEAT, P.MsgType.ENABLE,
-                         P.MsgType.JOINT_COMMAND, P.MsgType.PROTECTIVE_STOP})
+                         P.MsgType.JOINT_COMMAND, P.MsgType.PROTECTIVE_STOP,
+                         P.MsgType.IMU_SUBSCRIBE})
 
     def _on_bytes(self, data: bytes, now: float) -> None:
         """Bytes from the host: decode, answer errors, handle messages (``DeviceCore::on_bytes``)."""
@@ -509,6 +577,7 @@ class DeviceEmulator:
             wd = msg.watchdog_ms or self.options.watchdog_ms
             self.watchdog_s = min(max(wd, 5), 50) / 1000.0
             self.session = True
+            self.imu_rate_hz = 0                    # a new host subscribes again
             self._event("session", "hello")
             self._send(P.Config(P.PROTOCOL_VERSION, FIRMWARE_VERSION, int(self.watchdog_s * 1000),
                                 self.options.state_rate_hz, self.theta_min, self.theta_max,
@@ -531,6 +600,9 @@ class DeviceEmulator:
                 self.stopped = True
         elif isinstance(msg, P.JointCommandMsg):
             self._command(msg, seq, now)
+        elif isinstance(msg, P.ImuSubscribe):
+            r = msg.rate_hz
+            self.imu_rate_hz = 0 if r == 0 else min(max(r, P.IMU_RATE_MIN_HZ), P.IMU_RATE_MAX_HZ)
         else:   # device -> host types arriving at the device
             self._fault(P.FaultCode.UNKNOWN_TYPE, now, ref_seq=seq)
 
@@ -572,11 +644,20 @@ class DeviceEmulator:
             self.holding = True
             self._fault(P.FaultCode.WATCHDOG, now, value=now - self._last_cmd_t)
 
-    def _physics(self, dt: float) -> None:
+    def wearer_time(self, now: float) -> float:
+        """The wearer's clock [s]: zero until the host's first ENABLE, then running."""
+        return 0.0 if self._first_enable_t is None else max(0.0, now - self._first_enable_t)
+
+    def _physics(self, dt: float, now: float | None = None) -> None:
         if dt <= 0:
             return
         if self.enabled:
-            self.servo.step(dt, self.target, self.target_vel)
+            tau = None
+            if self._gravity is not None:
+                t_w = self.wearer_time(time.monotonic() if now is None else now)
+                g_base = self.wearer.base_pose(t_w)[:3, :3].T @ np.array([0.0, 0.0, -GRAVITY])
+                tau = np.asarray(self._gravity(self.servo.theta)) @ g_base
+            self.servo.step(dt, self.target, self.target_vel, tau_ext=tau)
         else:   # torque off: no gravity in this model, the joints stay where they are
             self.servo.dtheta = np.zeros(self.n)
             self.servo.time += dt
@@ -616,6 +697,43 @@ class DeviceEmulator:
         a = self.options.joystick.angles(now - self._t0)
         self._send(P.JoystickMsg(self._device_us(now), int(a is not None),
                                  np.zeros(3) if a is None else a))
+
+    def mount_rotation(self, now: float) -> np.ndarray:
+        """R_world_base of the emulated wearer's mount at monotonic time ``now``."""
+        return self.wearer.base_pose(self.wearer_time(now))[:3, :3]
+
+    def _send_imu(self, now: float) -> None:
+        """MOUNT_IMU: the wearer's mount orientation and the gyro rate (base frame)."""
+        mode = self.faults.imu
+        if mode == "silent":
+            return
+        if mode == "frozen" and self._imu_frozen is not None:
+            self._txbuf += self._imu_frozen
+            return
+        t_us = self._device_us(now)
+        if not self.options.imu.present:
+            msg = P.MountImuMsg(t_us, P.ImuStatus.ABSENT, np.array([1.0, 0, 0, 0]), np.zeros(3))
+        else:
+            t_w, h = self.wearer_time(now), 1e-3
+            R = self.wearer.base_pose(t_w)[:3, :3]
+            R_next = self.wearer.base_pose(t_w + h)[:3, :3]
+            W = R.T @ (R_next - R) / h                    # [omega]_x in the base frame
+            omega = 0.5 * np.array([W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1]])
+            q = matrix_quat(R)
+            status = P.ImuStatus.OK
+            if mode == "corrupt":
+                q = 0.8 * q
+            elif mode == "backwards":
+                t_us = (t_us - 200_000) & 0xFFFFFFFF
+            # as device.cpp: a sample that is no rotation is never sent as OK
+            elif abs(float(q @ q) - 1.0) > 0.02 or not np.all(np.isfinite(q)):
+                status = P.ImuStatus.SENSOR_ERROR
+            msg = P.MountImuMsg(t_us, status, q, omega)
+        frame = P.encode(msg, self._seq)
+        self._seq = (self._seq + 1) & 0xFFFF
+        self.stats.frames_out += 1
+        self._txbuf += frame
+        self._imu_frozen = frame
 
     # ------------------------------------------------------------------ queries
     def first_event(self, kinds: tuple[str, ...], after: float) -> EmulatorEvent | None:

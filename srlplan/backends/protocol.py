@@ -48,9 +48,11 @@ class MsgType(IntEnum):
     ENABLE = 0x10           # host -> device: torque on (target := measured) or off
     JOINT_COMMAND = 0x11    # host -> device: theta_d, dtheta_d for every motor
     PROTECTIVE_STOP = 0x12  # host -> device: hold and latch until ENABLE(on)
+    IMU_SUBSCRIBE = 0x13    # host -> device: stream MOUNT_IMU at rate_hz (0: stop)
     JOINT_STATE = 0x20      # device -> host: measured theta, dtheta, status flags
     JOYSTICK = 0x21         # device -> host: three joystick angles relayed from the ESP32
     FAULT = 0x22            # device -> host: a fault code (rate-limited, with a count)
+    MOUNT_IMU = 0x23        # device -> host: the mount's orientation (quaternion) and rate
 
 
 class StatusFlags(IntFlag):
@@ -61,6 +63,19 @@ class StatusFlags(IntFlag):
     STOPPED = 0x04   # protective stop latched (cleared by ENABLE on)
     FAULTED = 0x08   # a servo fault latched (cleared by ENABLE on)
     SESSION = 0x10   # a HELLO was received and the link is alive
+
+
+class ImuStatus(IntEnum):
+    """``MountImuMsg.status``: only OK samples may be used as the mount's orientation."""
+
+    OK = 0            # fused orientation valid
+    CALIBRATING = 1   # the sensor runs but its fusion has not converged (not usable yet)
+    SENSOR_ERROR = 2  # the sensor answered with an error or an implausible sample
+    ABSENT = 3        # no IMU answers on the board's bus
+
+
+#: MOUNT_IMU stream rates the device accepts [Hz]; IMU_SUBSCRIBE outside is clamped.
+IMU_RATE_MIN_HZ, IMU_RATE_MAX_HZ = 100, 200
 
 
 class FaultCode(IntEnum):
@@ -388,11 +403,61 @@ class FaultMsg:
             return f"FAULT_{self.code}"
 
 
-Message = Union[Hello, Config, Heartbeat, Enable, ProtectiveStop, JointCommandMsg, JointStateMsg,
-                JoystickMsg, FaultMsg]
+@dataclass(frozen=True)
+class ImuSubscribe:
+    """IMU_SUBSCRIBE: stream MOUNT_IMU at ``rate_hz`` (clamped to 100-200 Hz; 0 stops it).
+
+    Sent by a host that wants the mount's orientation after CONFIG. A device without
+    this message (firmware < 1.1) answers FAULT UNKNOWN_TYPE with ``ref_seq`` of this
+    frame, which tells the host that the board reports no IMU. A new HELLO ends the
+    subscription (the new host subscribes again).
+    """
+
+    TYPE: ClassVar[MsgType] = MsgType.IMU_SUBSCRIBE
+    rate_hz: int = 100
+
+    def pack(self) -> bytes:
+        return struct.pack("<H", self.rate_hz & 0xFFFF)
+
+    @classmethod
+    def unpack(cls, p: bytes) -> ImuSubscribe:
+        _expect(p, 2, cls)
+        return cls(*struct.unpack("<H", p))
+
+
+@dataclass(frozen=True)
+class MountImuMsg:
+    """MOUNT_IMU: orientation of the arm's base plate in the gravity-aligned world frame.
+
+    ``t_us``: device clock at the sample (the JOINT_STATE clock); ``status``:
+    :class:`ImuStatus`; ``quat_wxyz``: unit quaternion of R_world_base (w first);
+    ``omega``: angular velocity of the base [rad/s] in the base frame (gyro).
+    """
+
+    TYPE: ClassVar[MsgType] = MsgType.MOUNT_IMU
+    t_us: int
+    status: int
+    quat_wxyz: np.ndarray
+    omega: np.ndarray
+
+    def pack(self) -> bytes:
+        return (struct.pack("<IB", self.t_us & 0xFFFFFFFF, int(self.status) & 0xFF)
+                + _f32(self.quat_wxyz, 4, "quat_wxyz").tobytes()
+                + _f32(self.omega, 3, "omega").tobytes())
+
+    @classmethod
+    def unpack(cls, p: bytes) -> MountImuMsg:
+        _expect(p, 33, cls)
+        t_us, status = struct.unpack("<IB", p[:5])
+        v = np.frombuffer(p[5:], dtype=_F32).astype(float)
+        return cls(t_us, status, v[:4].copy(), v[4:].copy())
+
+
+Message = Union[Hello, Config, Heartbeat, Enable, ProtectiveStop, ImuSubscribe, JointCommandMsg,
+                JointStateMsg, JoystickMsg, FaultMsg, MountImuMsg]
 MESSAGES: dict[int, type] = {m.TYPE: m for m in (Hello, Config, Heartbeat, Enable, ProtectiveStop,
-                                                  JointCommandMsg, JointStateMsg, JoystickMsg,
-                                                  FaultMsg)}
+                                                  ImuSubscribe, JointCommandMsg, JointStateMsg,
+                                                  JoystickMsg, FaultMsg, MountImuMsg)}
 
 
 def _expect(p: bytes, n: int, cls) -> None:

@@ -105,6 +105,7 @@ void DeviceCore::handle(const Frame& f, uint32_t now_us) {
       wd = wd < 5 ? 5 : (wd > 50 ? 50 : wd);
       watchdog_us_ = wd * 1000u;
       session_ = true;
+      imu_rate_hz_ = 0;  // a new host subscribes again
       Config c;
       c.firmware_version = set_.firmware_version;
       c.watchdog_ms = wd;
@@ -145,6 +146,13 @@ void DeviceCore::handle(const Frame& f, uint32_t now_us) {
         hold();
         stopped_ = true;
       }
+      return;
+    }
+    case MSG_IMU_SUBSCRIBE: {
+      ImuSubscribe s;
+      if (!s.unpack(f.payload, f.len)) break;
+      uint16_t r = s.rate_hz;
+      imu_rate_hz_ = r == 0 ? 0 : (r < IMU_RATE_MIN_HZ ? IMU_RATE_MIN_HZ : (r > IMU_RATE_MAX_HZ ? IMU_RATE_MAX_HZ : r));
       return;
     }
     case MSG_JOINT_COMMAND: {
@@ -246,6 +254,28 @@ void DeviceCore::send_joystick(uint32_t now_us, bool connected, const float angl
   j.connected = connected ? 1 : 0;
   for (int i = 0; i < 3; ++i) j.angles[i] = connected ? angles[i] : 0.0f;
   send_msg(MSG_JOYSTICK, j);
+}
+
+void DeviceCore::send_imu(uint32_t sample_us, uint8_t status, const float quat_wxyz[4],
+                          const float omega[3]) {
+  if (!session_ || imu_rate_hz_ == 0) return;
+  MountImu m;
+  m.t_us = sample_us;
+  m.status = status;
+  float norm2 = 0.0f;
+  bool finite = true;
+  for (int i = 0; i < 4; ++i) {
+    m.quat_wxyz[i] = quat_wxyz[i];
+    finite = finite && isfinite(quat_wxyz[i]);
+    norm2 += quat_wxyz[i] * quat_wxyz[i];
+  }
+  for (int i = 0; i < 3; ++i) {
+    m.omega[i] = omega[i];
+    finite = finite && isfinite(omega[i]);
+  }
+  // The device does not vouch for a sample it cannot read as a rotation.
+  if (status == IMU_OK && (!finite || fabsf(norm2 - 1.0f) > 0.02f)) m.status = IMU_SENSOR_ERROR;
+  send_msg(MSG_MOUNT_IMU, m);
 }
 
 float CascadedPid::step(const PidGains& g, float theta_d, float dtheta_d, float theta,

@@ -30,7 +30,7 @@ struct DeviceSettings {
   uint16_t state_rate_hz = 200;
   float range_tolerance = 1e-3f;      // clamp within, reject beyond [rad, rad/s]
   uint32_t fault_report_period_us = 50000;
-  uint32_t firmware_version = (1u << 16);  // 1.0.0
+  uint32_t firmware_version = (1u << 16) | (1u << 8);  // 1.1.0 (MOUNT_IMU)
 };
 
 class DeviceCore {
@@ -45,6 +45,11 @@ class DeviceCore {
   void update(uint32_t now_us);
   void send_state(uint32_t now_us);
   void send_joystick(uint32_t now_us, bool connected, const float angles[3]);
+  // The mount IMU's sample (sent only while a host subscribes: imu_rate_hz() > 0; the
+  // board glue calls it every 1 / imu_rate_hz()). A sample with a non-finite or
+  // non-unit quaternion goes out as IMU_SENSOR_ERROR, never as IMU_OK.
+  void send_imu(uint32_t sample_us, uint8_t status, const float quat_wxyz[4], const float omega[3]);
+  uint16_t imu_rate_hz() const { return imu_rate_hz_; }
   // A fault found on the device (servo error, TTL timeout): report, and for servo
   // faults latch FAULTED and hold.
   void report(FaultCode code, uint8_t motor, float value, uint32_t now_us, bool latch);
@@ -87,6 +92,7 @@ class DeviceCore {
   uint32_t last_cmd_us_ = 0;
   uint32_t watchdog_us_;
   uint16_t seq_ = 0;
+  uint16_t imu_rate_hz_ = 0;  // MOUNT_IMU subscription (0: none); a HELLO ends it
   // Rate-limited fault reports: one pending report per code.
   bool pending_[FAULT_CODE_COUNT];
   Fault pending_msg_[FAULT_CODE_COUNT];

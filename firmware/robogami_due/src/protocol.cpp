@@ -223,6 +223,16 @@ bool ProtectiveStop::unpack(const uint8_t* p, size_t len) {
   return true;
 }
 
+size_t ImuSubscribe::pack(uint8_t* out) const {
+  put_u16(out, rate_hz);
+  return 2;
+}
+bool ImuSubscribe::unpack(const uint8_t* p, size_t len) {
+  if (len != 2) return false;
+  rate_hz = get_u16(p);
+  return true;
+}
+
 size_t JointCommand::pack(uint8_t* out) const {
   out[0] = n;
   for (size_t i = 0; i < n; ++i) {
@@ -298,6 +308,22 @@ bool Fault::unpack(const uint8_t* p, size_t len) {
   ref_seq = get_u16(p + 2);
   count = get_u16(p + 4);
   value = get_f32(p + 6);
+  return true;
+}
+
+size_t MountImu::pack(uint8_t* out) const {
+  put_u32(out, t_us);
+  out[4] = status;
+  for (int i = 0; i < 4; ++i) put_f32(out + 5 + 4 * i, quat_wxyz[i]);
+  for (int i = 0; i < 3; ++i) put_f32(out + 21 + 4 * i, omega[i]);
+  return 33;
+}
+bool MountImu::unpack(const uint8_t* p, size_t len) {
+  if (len != 33) return false;
+  t_us = get_u32(p);
+  status = p[4];
+  for (int i = 0; i < 4; ++i) quat_wxyz[i] = get_f32(p + 5 + 4 * i);
+  for (int i = 0; i < 3; ++i) omega[i] = get_f32(p + 21 + 4 * i);
   return true;
 }
 

@@ -35,10 +35,21 @@ enum MsgType : uint8_t {
   MSG_ENABLE = 0x10,
   MSG_JOINT_COMMAND = 0x11,
   MSG_PROTECTIVE_STOP = 0x12,
+  MSG_IMU_SUBSCRIBE = 0x13,
   MSG_JOINT_STATE = 0x20,
   MSG_JOYSTICK = 0x21,
   MSG_FAULT = 0x22,
+  MSG_MOUNT_IMU = 0x23,
 };
+
+// MOUNT_IMU status: only IMU_OK samples may be used as the mount's orientation.
+enum ImuStatus : uint8_t {
+  IMU_OK = 0,
+  IMU_CALIBRATING = 1,
+  IMU_SENSOR_ERROR = 2,
+  IMU_ABSENT = 3,
+};
+constexpr uint16_t IMU_RATE_MIN_HZ = 100, IMU_RATE_MAX_HZ = 200;
 
 enum StatusFlag : uint8_t {
   FLAG_ENABLED = 0x01,
@@ -149,6 +160,13 @@ struct ProtectiveStop {
   bool unpack(const uint8_t* p, size_t len);
 };
 
+// IMU_SUBSCRIBE: stream MOUNT_IMU at rate_hz (clamped to 100-200 Hz; 0 stops it).
+struct ImuSubscribe {
+  uint16_t rate_hz = 100;
+  size_t pack(uint8_t* out) const;
+  bool unpack(const uint8_t* p, size_t len);
+};
+
 struct JointCommand {
   uint8_t n = 0;
   float theta_d[MAX_MOTORS];
@@ -182,6 +200,17 @@ struct Fault {
   uint16_t ref_seq = 0;
   uint16_t count = 1;
   float value = 0.0f;
+  size_t pack(uint8_t* out) const;
+  bool unpack(const uint8_t* p, size_t len);
+};
+
+// MOUNT_IMU: R_world_base as a unit quaternion (w, x, y, z) and the gyro rate [rad/s,
+// base frame], sampled at t_us (device clock, the JOINT_STATE clock).
+struct MountImu {
+  uint32_t t_us = 0;
+  uint8_t status = IMU_ABSENT;
+  float quat_wxyz[4] = {1, 0, 0, 0};
+  float omega[3] = {0, 0, 0};
   size_t pack(uint8_t* out) const;
   bool unpack(const uint8_t* p, size_t len);
 };

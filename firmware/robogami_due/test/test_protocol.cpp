@@ -136,6 +136,16 @@ static std::vector<std::pair<std::string, Bytes>> golden_messages() {
     bc.dtheta_max[i] = 0.0f;
   }
   out.push_back({"config_36", wire(MSG_CONFIG, bc, 8)});
+  ImuSubscribe sub;
+  sub.rate_hz = 100;
+  out.push_back({"imu_subscribe", wire(MSG_IMU_SUBSCRIBE, sub, 9)});
+  MountImu imu;  // the chest mount: base z forward (R_world_base = rot_y(90 deg))
+  imu.t_us = 4000000u;
+  imu.status = IMU_OK;
+  const float q[4] = {0.70710677f, 0.0f, 0.70710677f, 0.0f}, w[3] = {0.25f, -0.5f, 0.0f};
+  for (int i = 0; i < 4; ++i) imu.quat_wxyz[i] = q[i];
+  for (int i = 0; i < 3; ++i) imu.omega[i] = w[i];
+  out.push_back({"mount_imu", wire(MSG_MOUNT_IMU, imu, 10)});
   return out;
 }
 
@@ -247,6 +257,24 @@ static std::string describe(const Bytes& w) {
                m.ref_seq, m.count);
       s += line;
       floats("value", &m.value, 1);
+      re = wire(f.type, m, f.seq);
+      break;
+    }
+    case MSG_IMU_SUBSCRIBE: {
+      ImuSubscribe m;
+      ok = m.unpack(f.payload, f.len);
+      snprintf(line, sizeof(line), " rate_hz=%u", m.rate_hz);
+      s += line;
+      re = wire(f.type, m, f.seq);
+      break;
+    }
+    case MSG_MOUNT_IMU: {
+      MountImu m;
+      ok = m.unpack(f.payload, f.len);
+      snprintf(line, sizeof(line), " t_us=%u status=%u", m.t_us, m.status);
+      s += line;
+      floats("quat_wxyz", m.quat_wxyz, 4);
+      floats("omega", m.omega, 3);
       re = wire(f.type, m, f.seq);
       break;
     }
@@ -453,6 +481,61 @@ static void test_device_watchdog_and_limits() {
   CHECK(sink.data.size() - before < 4 * 20);  // at most a FAULT frame or so per 50 ms
 }
 
+static void test_device_imu_subscription() {
+  // MOUNT_IMU goes out only while a host subscribes; the rate is clamped to 100-200 Hz; a
+  // new HELLO ends the subscription; a sample that is no rotation is never sent as OK.
+  BufferSink sink;
+  DeviceSettings set;
+  DeviceCore dev(limits3(), set, sink);
+  const float q[4] = {1, 0, 0, 0}, w[3] = {0, 0, 0};
+  auto imu_frames = [&](MountImu* last) {
+    StreamDecoder d;
+    Frame f;
+    int n = 0;
+    for (uint8_t b : sink.data) {
+      if (d.push(b, &f) == StreamDecoder::FRAME && f.type == MSG_MOUNT_IMU) {
+        ++n;
+        if (last) CHECK(last->unpack(f.payload, f.len));
+      }
+    }
+    return n;
+  };
+  dev.send_imu(0, IMU_OK, q, w);  // no session
+  Hello h;
+  feed(dev, MSG_HELLO, h, 0, 0);
+  dev.send_imu(1000, IMU_OK, q, w);  // no subscription
+  CHECK(imu_frames(nullptr) == 0 && dev.imu_rate_hz() == 0);
+  ImuSubscribe sub;
+  sub.rate_hz = 50;
+  feed(dev, MSG_IMU_SUBSCRIBE, sub, 1, 2000);
+  CHECK(dev.imu_rate_hz() == IMU_RATE_MIN_HZ);
+  sub.rate_hz = 1000;
+  feed(dev, MSG_IMU_SUBSCRIBE, sub, 2, 3000);
+  CHECK(dev.imu_rate_hz() == IMU_RATE_MAX_HZ);
+  MountImu m;
+  dev.send_imu(4000, IMU_OK, q, w);
+  CHECK(imu_frames(&m) == 1 && m.status == IMU_OK && m.t_us == 4000 && m.quat_wxyz[0] == 1.0f);
+  const float bad[4] = {0.9f, 0, 0, 0}, nan[4] = {NAN, 0, 0, 0};
+  dev.send_imu(5000, IMU_OK, bad, w);
+  CHECK(imu_frames(&m) == 2 && m.status == IMU_SENSOR_ERROR);
+  dev.send_imu(6000, IMU_OK, nan, w);
+  CHECK(imu_frames(&m) == 3 && m.status == IMU_SENSOR_ERROR);
+  dev.send_imu(7000, IMU_CALIBRATING, q, w);
+  CHECK(imu_frames(&m) == 4 && m.status == IMU_CALIBRATING);
+  // A bad payload length is BAD_PAYLOAD, the subscription unchanged.
+  uint8_t three[3] = {1, 2, 3};
+  uint8_t buf[MAX_WIRE_FRAME];
+  size_t n = encode_frame(MSG_IMU_SUBSCRIBE, 3, three, 3, buf, sizeof(buf));
+  dev.on_bytes(buf, n, 8000);
+  dev.update(8000);
+  CHECK(sink.has_fault(FAULT_BAD_PAYLOAD) && dev.imu_rate_hz() == IMU_RATE_MAX_HZ);
+  feed(dev, MSG_HELLO, h, 4, 9000);
+  CHECK(dev.imu_rate_hz() == 0);
+  sub.rate_hz = 0;
+  feed(dev, MSG_IMU_SUBSCRIBE, sub, 5, 10000);
+  CHECK(dev.imu_rate_hz() == 0);
+}
+
 static void test_device_fuzz_never_leaves_limits() {
   // Random bytes interleaved with valid frames of every type, commands drawn partly out of
   // range and non-finite: the device never crashes and its targets stay inside the limits.
@@ -582,7 +665,7 @@ static int replay(const char* path) {
     for (int i = 0; i < 6; ++i) printf("%s%.7g", i ? "," : "", dev.target()[i]);
     printf(" vel=");
     for (int i = 0; i < 6; ++i) printf("%s%.7g", i ? "," : "", dev.target_velocity()[i]);
-    printf(" faults=");
+    printf(" imu_hz=%u faults=", dev.imu_rate_hz());
     Frame fr;
     bool first = true;
     for (uint8_t byte : sink.data) {
@@ -625,6 +708,7 @@ int main(int argc, char** argv) {
   test_stream_resync();
   test_device_watchdog_and_limits();
   test_device_fuzz_never_leaves_limits();
+  test_device_imu_subscription();
   test_pid_converges();
   test_non_finite_measurement_never_reaches_the_target_or_the_pwm();
   // Golden frames decode back to themselves.
