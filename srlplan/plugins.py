@@ -12,6 +12,8 @@ group                     an entry point loads to (its typed protocol)
 ``srlplan.interfaces``    a class implementing ``InterfaceBackend``
                           (srlplan/backends/base.py)
 ``srlplan.hardware``      a class implementing ``HardwareBackend``
+``srlplan.observers``     a class implementing ``MountObserver``
+                          (srlplan/observers/base.py)
 ========================  =====================================================
 
 Listing never imports a plugin (:func:`names`); :func:`load` imports one
@@ -41,8 +43,8 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from srlplan.body import BodySpec
     from srlplan.modules.types import ModuleSpec
 
-PluginKind = Literal["bodies", "modules", "interfaces", "hardware"]
-KINDS: tuple[PluginKind, ...] = ("bodies", "modules", "interfaces", "hardware")
+PluginKind = Literal["bodies", "modules", "interfaces", "hardware", "observers"]
+KINDS: tuple[PluginKind, ...] = ("bodies", "modules", "interfaces", "hardware", "observers")
 Status = Literal["ok", "error", "not-loaded"]
 
 
@@ -210,6 +212,10 @@ def check(kind: str, obj: Any) -> str | None:
         if isinstance(obj, ModuleSpec):
             return None
         return _check_callable_no_required(obj, "a ModuleSpec or a callable () -> ModuleSpec")
+    if kind == "observers":
+        from srlplan.observers.base import MountObserver
+
+        return _check_backend_class(obj, MountObserver)
     from srlplan.backends.base import HardwareBackend, InterfaceBackend
 
     return _check_backend_class(obj, InterfaceBackend if kind == "interfaces" else HardwareBackend)
@@ -249,7 +255,8 @@ def discover(import_all: bool = True, kinds: tuple[str, ...] = KINDS) -> list[Pl
 
 
 def _singular(kind: str) -> str:
-    return {"bodies": "body", "modules": "module", "interfaces": "interface"}.get(kind, kind)
+    return {"bodies": "body", "modules": "module", "interfaces": "interface",
+            "observers": "observer"}.get(kind, kind)
 
 
 def load(kind: str, name: str, *, source: str = "<cli>", field: str = "") -> Any:

@@ -11,9 +11,17 @@
 // controlled stop and then a contactor), independent of the Due and of the USB link.
 //
 // The protocol and device logic live in src/ (portable C++, unit-tested on the PC with
-// `make test`); this file is only the board glue. Libraries: Dynamixel2Arduino (ROBOTIS).
+// `make test`); this file is only the board glue. Libraries: Dynamixel2Arduino (ROBOTIS),
+// Wire (the core's I2C master) for the mount IMU.
+//
+// Mount IMU (MOUNT_IMU, firmware 1.1): a BNO055 on the arm's base plate, I2C address 0x28,
+// in its NDOF fusion mode; sent only while the PC subscribes (IMU_SUBSCRIBE). Its world
+// frame is gravity-aligned (z up); its yaw is the sensor's own (magnetic north in NDOF), so
+// only the vertical is a shared reference (what the keep-orientation task uses). Per arm:
+// IMU_TO_BASE, the sensor's orientation on the plate (q_imu_base).
 
 #include <Dynamixel2Arduino.h>
+#include <Wire.h>
 
 #include "src/device.h"
 #include "src/protocol.h"
@@ -50,6 +58,16 @@ const float PWM_LIMIT = 885.0f;            // X-series Goal PWM range
 const uint16_t ADDR_GOAL_PWM = 100, ADDR_PRESENT_VELOCITY = 128;
 const float RAW_TO_RAD = 2.0f * PI / 4096.0f;
 const float VEL_TO_RADS = 0.229f * 2.0f * PI / 60.0f;   // 0.229 rpm per unit
+
+// BNO055 registers (datasheet BST-BNO055-DS000, page 0).
+const uint8_t BNO_ADDR = 0x28, BNO_CHIP_ID = 0x00, BNO_CHIP_ID_VALUE = 0xA0;
+const uint8_t BNO_GYR_DATA = 0x14, BNO_QUA_DATA = 0x20, BNO_CALIB_STAT = 0x35;
+const uint8_t BNO_UNIT_SEL = 0x3B, BNO_OPR_MODE = 0x3D, BNO_MODE_CONFIG = 0x00, BNO_MODE_NDOF = 0x0C;
+const float BNO_QUAT_SCALE = 1.0f / 16384.0f;  // 2^14 LSB per unit
+const float BNO_GYRO_RPS = 1.0f / 900.0f;      // UNIT_SEL bit 1 set: 900 LSB per rad/s
+// The sensor's orientation on the base plate, q_imu_base (w, x, y, z); identity when its
+// axes are the base frame's (z along the arm axis).
+const float IMU_TO_BASE[4] = {1.0f, 0.0f, 0.0f, 0.0f};
 
 Dynamixel2Arduino dxl(DXL_SERIAL, DXL_DIR_PIN);
 using namespace ControlTableItem;
@@ -88,7 +106,8 @@ float theta[N_MOTORS], dtheta[N_MOTORS];
 float joystick[3] = {0, 0, 0};
 uint32_t joystick_us = 0;
 bool torque_on = false;
-uint32_t next_control = 0, next_state = 0, next_joystick = 0;
+uint32_t next_control = 0, next_state = 0, next_joystick = 0, next_imu = 0;
+bool imu_found = false;
 
 static void set_torque(bool on) {
   for (uint8_t i = 0; i < N_MOTORS; ++i) {
@@ -141,6 +160,71 @@ static void poll_esp32(uint32_t now) {
   }
 }
 
+static bool bno_write(uint8_t reg, uint8_t value) {
+  Wire.beginTransmission(BNO_ADDR);
+  Wire.write(reg);
+  Wire.write(value);
+  return Wire.endTransmission() == 0;
+}
+
+static bool bno_read(uint8_t reg, uint8_t* out, uint8_t n) {
+  Wire.beginTransmission(BNO_ADDR);
+  Wire.write(reg);
+  if (Wire.endTransmission(0) != 0) return false;  // repeated start
+  if (Wire.requestFrom(BNO_ADDR, n) != n) return false;
+  for (uint8_t i = 0; i < n; ++i) out[i] = static_cast<uint8_t>(Wire.read());
+  return true;
+}
+
+static int16_t le16(const uint8_t* p) { return static_cast<int16_t>(p[0] | (p[1] << 8)); }
+
+static void imu_setup() {
+  Wire.begin();
+  Wire.setClock(400000);
+  uint8_t id = 0;
+  imu_found = bno_read(BNO_CHIP_ID, &id, 1) && id == BNO_CHIP_ID_VALUE;
+  if (!imu_found) return;
+  bno_write(BNO_OPR_MODE, BNO_MODE_CONFIG);
+  delay(25);
+  bno_write(BNO_UNIT_SEL, 0x02);  // gyro in rad/s, the rest default
+  bno_write(BNO_OPR_MODE, BNO_MODE_NDOF);
+  delay(10);
+}
+
+// q = a b (Hamilton product), w first.
+static void quat_mul(const float a[4], const float b[4], float q[4]) {
+  q[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
+  q[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
+  q[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
+  q[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
+}
+
+// One MOUNT_IMU: q_world_base = q_world_imu q_imu_base; the gyro rate rotated into the base
+// frame (omega_base = q_imu_base* omega_imu q_imu_base). The sensor's system calibration
+// status 0 means its fusion has not converged: CALIBRATING. A failed read: SENSOR_ERROR.
+static void sample_imu(uint32_t now) {
+  const float unit[4] = {1, 0, 0, 0}, zero[3] = {0, 0, 0};
+  if (!imu_found) {
+    device->send_imu(now, IMU_ABSENT, unit, zero);
+    return;
+  }
+  uint8_t raw[20], calib = 0;
+  if (!bno_read(BNO_GYR_DATA, raw, 20) || !bno_read(BNO_CALIB_STAT, &calib, 1)) {
+    device->send_imu(now, IMU_SENSOR_ERROR, unit, zero);
+    return;
+  }
+  float q_wi[4], w_i[4] = {0, 0, 0, 0}, q[4];
+  for (int k = 0; k < 3; ++k) w_i[k + 1] = le16(raw + 2 * k) * BNO_GYRO_RPS;     // 0x14..0x19
+  for (int k = 0; k < 4; ++k) q_wi[k] = le16(raw + 12 + 2 * k) * BNO_QUAT_SCALE;  // 0x20..0x27
+  quat_mul(q_wi, IMU_TO_BASE, q);
+  const float conj[4] = {IMU_TO_BASE[0], -IMU_TO_BASE[1], -IMU_TO_BASE[2], -IMU_TO_BASE[3]};
+  float tmp[4], w_b[4];
+  quat_mul(conj, w_i, tmp);
+  quat_mul(tmp, IMU_TO_BASE, w_b);
+  uint8_t status = (calib >> 6) == 0 ? IMU_CALIBRATING : IMU_OK;
+  device->send_imu(now, status, q, w_b + 1);  // the core marks a non-unit q SENSOR_ERROR
+}
+
 void setup() {
   PC_SERIAL.begin(0);
   ESP32_SERIAL.begin(115200);
@@ -183,7 +267,8 @@ void setup() {
   }
   sr_infos.is_info_changed = sw_infos.is_info_changed = true;
   set_torque(false);
-  next_control = next_state = next_joystick = micros();
+  imu_setup();
+  next_control = next_state = next_joystick = next_imu = micros();
 }
 
 void loop() {
@@ -215,5 +300,12 @@ void loop() {
     bool fresh = joystick_us != 0 && now - joystick_us < JOYSTICK_TIMEOUT_US;
     if (!fresh && joystick_us != 0) device->report(FAULT_JOYSTICK_LOST, NO_MOTOR, 0.0f, now, false);
     device->send_joystick(now, fresh, joystick);
+  }
+  uint16_t imu_hz = device->imu_rate_hz();
+  if (imu_hz == 0) {
+    next_imu = now;
+  } else if (static_cast<int32_t>(now - next_imu) >= 0) {
+    next_imu += 1000000u / imu_hz;
+    sample_imu(now);
   }
 }

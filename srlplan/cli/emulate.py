@@ -36,13 +36,27 @@ def emulate(
     duration: float = typer.Option(None, "--duration", min=0.0,
                                    help="Stop after this many seconds (default: until Ctrl-C)."),
     fault: str = typer.Option(None, "--fault",
-                              help="Inject a link fault: corrupted_link, dropped_bytes, "
-                                   "unplugged, stale_state, frozen_state, garbage_flood."),
+                              help="Inject a fault: corrupted_link, dropped_bytes, "
+                                   "unplugged, stale_state, frozen_state, garbage_flood, "
+                                   "imu_silent, imu_frozen, imu_corrupt, imu_backwards."),
+    wearer: str = typer.Option("static", "--wearer",
+                               help="Wearer the mount IMU follows: static, fig5b (the paper's "
+                                    "Fig. 5B pitch then roll) or a YAML file (WearerProfile)."),
+    plan: Path = typer.Option(None, "--plan",
+                              help="Take the mount pose from this plan's chosen.mount_pose "
+                                   "(default: --placement on --body)."),
+    placement: str = typer.Option("chest", "--placement",
+                                  help="Placement of the mount on the body, when no --plan."),
+    body: str = typer.Option("average", "--body", help="Body of --placement."),
+    payload_kg: float = typer.Option(0.0, "--payload-kg", min=0.0, max=5.0,
+                                     help="Mass held at the end effector [kg]."),
+    no_imu: bool = typer.Option(False, "--no-imu", help="A board without a mount IMU."),
     fault_at: float = typer.Option(1.0, "--fault-at", min=0.0,
                                    help="Seconds after the host's first ENABLE to inject --fault."),
 ) -> None:
     """Emulate the arm's controller board on a pty (prints the port path)."""
     from srlplan.backends.emulator import DeviceEmulator, JoystickScript
+    from srlplan.backends.hardware.sim import WearerProfile
     from srlplan.io import load_model
 
     kind_list = [k.strip() for k in kinds.split(",") if k.strip()] if kinds else ["strong"] * modules
@@ -55,8 +69,21 @@ def emulate(
                                     f"expected sine, still, none or a YAML file; {joystick!r} "
                                     "is none of them")
         script = load_model(JoystickScript, path)
+    if wearer in ("static", "fig5b"):
+        profile = WearerProfile(kind=wearer)
+    else:
+        wpath = Path(wearer)
+        if not wpath.is_file():
+            raise SrlplanInputError("<cli>", "--wearer", f"expected static, fig5b or a YAML "
+                                    f"file; {wearer!r} is none of them")
+        profile = load_model(WearerProfile, wpath)
+    imu: dict = {"present": not no_imu, "wearer": profile, "placement": placement, "body": body}
+    if plan is not None:
+        from srlplan.planner import load_plan
+
+        imu["mount_pose"] = [list(map(float, r)) for r in load_plan(plan).chosen.mount_pose]
     emu = DeviceEmulator(modules=kind_list, watchdog_ms=watchdog_ms, joystick=script,
-                         initial_theta_deg=initial_deg)
+                         initial_theta_deg=initial_deg, imu=imu, payload_kg=payload_kg)
     if fault is not None:
         emu.schedule(fault, fault_at)
     slave = emu.open(link)
@@ -65,6 +92,8 @@ def emulate(
     typer.echo(f"emulating {len(kind_list)} modules ({', '.join(kind_list)}), {emu.n} motors, "
                f"watchdog {watchdog_ms} ms" + (f", link {link}" if link else "")
                + (f", {fault} {fault_at} s after enable" if fault else "")
+               + (", no IMU" if no_imu else f", IMU on the {'plan' if plan else placement} "
+                  f"mount, wearer {profile.kind}")
                + "; Ctrl-C to stop", err=True)
 
     def _terminate(signum, frame):  # SIGTERM: stop like Ctrl-C

@@ -371,6 +371,19 @@ class SolverConfig(_Model):
         return 1.0 / self.dt
 
 
+class ObserverSelection(_Model):
+    """Where the runtime takes the mount's orientation from (``srlplan.observers``; issue 11).
+
+    ``srlplan run --observer NAME --observer-opt k=v`` overrides it.
+    """
+
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$",
+                      description="Observer plugin: sim-wearer, static, board-imu, udp, ... "
+                                  "(srlplan plugins --kind observers).")
+    options: dict[str, Any] = Field(default_factory=dict,
+                                    description="The observer's options (checked by it).")
+
+
 class ControllerConfig(_Model):
     """The whole QP control policy for one arm (plan file ``controller:``)."""
 
@@ -381,6 +394,10 @@ class ControllerConfig(_Model):
     constraints: Constraints = Field(default_factory=Constraints, description="The constraints.")
     solver: SolverConfig = Field(default_factory=SolverConfig,
                                  description="QP plugin, options and control period.")
+    observer: ObserverSelection | None = Field(
+        None, description="Mount orientation source. None: the simulator's wearer on a "
+                          "simulated backend; on real hardware a plan that needs a gravity "
+                          "reference (keep orientation, a world-frame path) must name one.")
 
     @model_validator(mode="after")
     def _sizes(self):

@@ -21,6 +21,11 @@ Lifecycle (ros2_control manner, :mod:`srlplan.backends.base`):
   BAD_COMMAND, MOTOR_ERROR, ...) latches under its own name. A fault is
   reported in ``JointState.fault`` (the runtime then calls ``on_error`` and
   holds) and from then on ``write`` sends PROTECTIVE_STOP instead of commands.
+* ``subscribe_imu(rate_hz)`` (after ``configure``; the ``board-imu`` observer
+  calls it): IMU_SUBSCRIBE, then wait for the first MOUNT_IMU; a board whose
+  firmware has no IMU (FAULT UNKNOWN_TYPE naming the request) or whose IMU is
+  absent is a user error. ``imu_sample()`` is the newest MOUNT_IMU with its
+  time on the JOINT_STATE clock (``JointState.t``).
 * ``deactivate()``: ENABLE off (the device holds, then powers down);
   ``on_error()``: PROTECTIVE_STOP; ``close()``: close the port.
 
@@ -105,6 +110,9 @@ class RobogamiSerial:
         self._stop_sent_t = -1.0
         self._dry_reads = 0
         self._beat_t = -1.0
+        self._imu: tuple[float, P.MountImuMsg] | None = None   # (t on the state clock, sample)
+        self._imu_request_seq: int | None = None
+        self._imu_refused = False
         self._sent_t: dict[int, float] = {}          # command seq -> time sent
         self.ack_latency: deque[float] = deque(maxlen=2000)   # command -> acknowledging state [s]
 
@@ -178,6 +186,41 @@ class RobogamiSerial:
         if cfg.watchdog_ms != self.options.watchdog_ms:
             self._report("CONFIG", f"device watchdog {cfg.watchdog_ms} ms "
                                    f"(asked {self.options.watchdog_ms} ms)")
+
+    def subscribe_imu(self, rate_hz: int = 200) -> None:
+        """Ask the board for MOUNT_IMU at ``rate_hz`` and wait for its first sample.
+
+        Raises:
+            SrlplanInputError: the board's firmware has no IMU message (answers
+                UNKNOWN_TYPE), or its IMU is absent.
+            HardwareFault: no MOUNT_IMU within the handshake timeout.
+        """
+        if self.state_name == "unconfigured":
+            raise HardwareFault("robogami-serial: subscribe_imu() before configure()")
+        port = self.options.port
+        self._imu, self._imu_refused = None, False
+        self._imu_request_seq = self._seq
+        self._send(P.ImuSubscribe(int(rate_hz)))
+        deadline = time.monotonic() + self.options.handshake_timeout
+        while self._imu is None and not self._imu_refused:
+            now = time.monotonic()
+            if now > deadline or self.fault == "LINK_LOST":
+                raise HardwareFault(f"robogami-serial: no MOUNT_IMU from {port} within "
+                                    f"{self.options.handshake_timeout} s of IMU_SUBSCRIBE")
+            self._drain(now)
+            time.sleep(0.002)
+        fw = self.config.firmware_version if self.config else 0
+        if self._imu_refused:
+            raise SrlplanInputError(port, "observer", f"the board on {port} (firmware "
+                                    f"{fw >> 16}.{(fw >> 8) & 0xFF}.{fw & 0xFF}) has no mount IMU "
+                                    "message (needs firmware >= 1.1); choose another observer")
+        if self._imu[1].status == P.ImuStatus.ABSENT:
+            raise SrlplanInputError(port, "observer", f"the board on {port} reports no IMU on "
+                                    "its bus (status ABSENT); fit one or choose another observer")
+
+    def imu_sample(self) -> tuple[float, P.MountImuMsg] | None:
+        """The newest MOUNT_IMU and its sample time on the ``JointState.t`` clock [s]."""
+        return self._imu
 
     def activate(self) -> JointState:
         """ENABLE: the device takes the measured state as its target, then applies torque."""
@@ -375,7 +418,17 @@ class RobogamiSerial:
         elif isinstance(msg, P.JoystickMsg):
             ok = msg.connected and np.all(np.isfinite(msg.angles))
             self._joystick = msg.angles.copy() if ok else None
+        elif isinstance(msg, P.MountImuMsg):
+            # The device clock of JOINT_STATE: the sample's time relative to the newest
+            # state (signed, 32-bit wrap removed) on the unwrapped state clock.
+            if self._last_t_us is None:
+                return
+            d_us = ((msg.t_us - self._last_t_us + 0x80000000) & 0xFFFFFFFF) - 0x80000000
+            self._imu = ((self._t_unwrapped + d_us) * 1e-6, msg)
         elif isinstance(msg, P.FaultMsg):
+            if msg.code == P.FaultCode.UNKNOWN_TYPE and self._imu_request_seq is not None \
+                    and msg.ref_seq == self._imu_request_seq:
+                self._imu_refused = True      # an older firmware: no IMU message
             code = msg.name
             detail = (f"count {msg.count}, motor {msg.motor if msg.motor != P.NO_MOTOR else '-'}, "
                       f"seq {msg.ref_seq}, value {msg.value:.4g}")

@@ -12,6 +12,7 @@
 #define DEG_TO_RAD 0.017453292519943295769236907684886
 
 unsigned long micros(void);
+void delay(unsigned long ms);
 
 class Stream {
  public:
