@@ -240,6 +240,7 @@ class DeviceEmulator:
                                  self.theta_min, self.theta_max))
         self.wearer = Wearer(o.imu.wearer, o.imu.pose())
         self._gravity = gravity_function(specs, o.payload_kg) if o.gravity else None
+        self._tau: tuple[float, np.ndarray] | None = None
         self.imu_rate_hz = 0            # MOUNT_IMU subscription (0: none); HELLO ends it
         self._imu_frozen: bytes | None = None
         self.faults = LinkFaults()
@@ -644,6 +645,8 @@ class DeviceEmulator:
             self.holding = True
             self._fault(P.FaultCode.WATCHDOG, now, value=now - self._last_cmd_t)
 
+    GRAVITY_PERIOD_S = 0.005
+
     def wearer_time(self, now: float) -> float:
         """The wearer's clock [s]: zero until the host's first ENABLE, then running."""
         return 0.0 if self._first_enable_t is None else max(0.0, now - self._first_enable_t)
@@ -654,9 +657,14 @@ class DeviceEmulator:
         if self.enabled:
             tau = None
             if self._gravity is not None:
-                t_w = self.wearer_time(time.monotonic() if now is None else now)
-                g_base = self.wearer.base_pose(t_w)[:3, :3].T @ np.array([0.0, 0.0, -GRAVITY])
-                tau = np.asarray(self._gravity(self.servo.theta)) @ g_base
+                # The load changes with the pose and the wearer, both slow next to the 1 ms
+                # device tick: refreshed every GRAVITY_PERIOD_S (it costs ~0.2 ms).
+                now = time.monotonic() if now is None else now
+                if self._tau is None or now - self._tau[0] >= self.GRAVITY_PERIOD_S:
+                    R = self.wearer.base_pose(self.wearer_time(now))[:3, :3]
+                    g_base = R.T @ np.array([0.0, 0.0, -GRAVITY])
+                    self._tau = (now, np.asarray(self._gravity(self.servo.theta)) @ g_base)
+                tau = self._tau[1]
             self.servo.step(dt, self.target, self.target_vel, tau_ext=tau)
         else:   # torque off: no gravity in this model, the joints stay where they are
             self.servo.dtheta = np.zeros(self.n)

@@ -9,12 +9,12 @@ on the real arm (from an observer), not from the backend.
 from __future__ import annotations
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
 from srlplan.backends.base import validate_options
 from srlplan.errors import SrlplanInputError
 from srlplan.geometry import matrix_quat
 from srlplan.observers.base import MountGuard, MountReading, ObserverContext
-from pydantic import BaseModel, ConfigDict
 
 
 class SimWearerOptions(BaseModel):
