@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import json
 import math
 import os
 import select
@@ -163,8 +164,11 @@ class EmulatorOptions(BaseModel):
     joystick: JoystickScript = Field(default_factory=JoystickScript)
     servo: ServoParams | None = Field(None, description="Servo model (default: from the module types).")
     imu: ImuOptions = Field(default_factory=ImuOptions)
-    gravity: bool = Field(True, description="Load the motors with the modules' weight (and the "
-                                            "payload's), turned into the base frame by the wearer.")
+    gravity: bool = Field(False, description="Load the motors with the modules' weight (and the "
+                                             "payload's), turned into the base frame by the "
+                                             "wearer (``srlplan emulate``: on, as the sim backend).")
+    truth_log: str | None = Field(None, description="Write the true joint angles and the wearer's "
+                                                    "clock here at the state rate (experiments).")
     payload_kg: float = Field(0.0, ge=0, le=5.0, description="Mass held at the end effector [kg].")
 
 
@@ -393,6 +397,15 @@ class DeviceEmulator:
 
     def _loop(self, duration: float | None = None) -> None:
         o = self.options
+        truth = open(o.truth_log, "w", encoding="utf-8") if o.truth_log else None  # noqa: SIM115
+        try:
+            self._loop_inner(duration, truth)
+        finally:
+            if truth is not None:
+                truth.close()
+
+    def _loop_inner(self, duration: float | None, truth) -> None:
+        o = self.options
         start = time.monotonic()
         last = start
         next_state = start
@@ -422,6 +435,10 @@ class DeviceEmulator:
                     next_state = max(next_state + 1.0 / o.state_rate_hz, now)
                     if self.session:
                         self._send_state(now)
+                    if truth is not None and self._first_enable_t is not None:
+                        # ground truth for experiments: monotonic time, wearer time, true angles
+                        truth.write(json.dumps({"t": now, "tw": self.wearer_time(now),
+                                                "theta": self.servo.theta.tolist()}) + "\n")
                 if now >= next_joy:
                     next_joy = max(next_joy + 1.0 / o.joystick_rate_hz, now)
                     if self.session:

@@ -51,6 +51,11 @@ def emulate(
     payload_kg: float = typer.Option(0.0, "--payload-kg", min=0.0, max=5.0,
                                      help="Mass held at the end effector [kg]."),
     no_imu: bool = typer.Option(False, "--no-imu", help="A board without a mount IMU."),
+    gravity: bool = typer.Option(True, "--gravity/--no-gravity",
+                                 help="The motors carry the modules' weight (as on sim)."),
+    truth_log: Path = typer.Option(None, "--truth-log",
+                                   help="Write the true joint angles and the wearer's clock "
+                                        "(JSON lines, 200 Hz) here, for experiments."),
     fault_at: float = typer.Option(1.0, "--fault-at", min=0.0,
                                    help="Seconds after the host's first ENABLE to inject --fault."),
 ) -> None:
@@ -83,7 +88,8 @@ def emulate(
 
         imu["mount_pose"] = [list(map(float, r)) for r in load_plan(plan).chosen.mount_pose]
     emu = DeviceEmulator(modules=kind_list, watchdog_ms=watchdog_ms, joystick=script,
-                         initial_theta_deg=initial_deg, imu=imu, payload_kg=payload_kg)
+                         initial_theta_deg=initial_deg, imu=imu, payload_kg=payload_kg,
+                         gravity=gravity, truth_log=None if truth_log is None else str(truth_log))
     if fault is not None:
         emu.schedule(fault, fault_at)
     slave = emu.open(link)
