@@ -1,27 +1,26 @@
-"""Discovery, protocol checks and registry of the four plugin kinds.
+"""Discovery and registry of srlplan's plugin kinds (layer 1: knows no domain type).
 
-One entry-point group per kind; built-ins are registered in srlplan's own
-``pyproject.toml`` exactly like third-party plugins (docs/plugins.md):
+One entry-point group per kind, ``srlplan.<kind>``; built-ins are registered in
+srlplan's own ``pyproject.toml`` exactly like third-party plugins (docs/plugins.md).
+This module finds entry points, imports them on request and keeps the record of
+every broken one; what a loaded object must be is checked by its kind, beside
+the kind's types, and handed in as a :data:`Check`:
 
-========================  =====================================================
-group                     an entry point loads to (its typed protocol)
-========================  =====================================================
-``srlplan.bodies``        :class:`BodyPlugin`: a callable ``(**params) -> BodySpec``
-``srlplan.modules``       :class:`ModulePlugin`: a ``ModuleSpec`` or a callable
-                          ``() -> ModuleSpec``
-``srlplan.interfaces``    a class implementing ``InterfaceBackend``
-                          (srlplan/backends/base.py)
-``srlplan.hardware``      a class implementing ``HardwareBackend``
-``srlplan.observers``     a class implementing ``MountObserver``
-                          (srlplan/observers/base.py)
-========================  =====================================================
+==================  ============================================================
+kind                its check
+==================  ============================================================
+``bodies``          :func:`srlplan.body.load.check_body_plugin`
+``modules``         :func:`srlplan.modules.types.check_module_plugin`
+``interfaces``      :func:`srlplan.backends.base.check_interface_plugin`
+``hardware``        :func:`srlplan.backends.base.check_hardware_plugin`
+``observers``       :func:`srlplan.observers.base.check_observer_plugin`
+==================  ============================================================
 
 Listing never imports a plugin (:func:`names`); :func:`load` imports one
-lazily and checks it against its kind's protocol (:func:`check`).
-:func:`discover` returns one :class:`PluginRecord` per entry point with its
-distribution, version, status and, for a plugin that fails to import or does
-not satisfy its protocol, the reason: one broken plugin is a line in a listing,
-never a crash of the host (the npe2 / stevedore pattern).
+lazily and applies its check. :func:`discover` returns one :class:`PluginRecord`
+per entry point with its distribution, version, status and, for a plugin that
+fails to import or does not pass its check, the reason: one broken plugin is a
+line in a listing, never a crash of the host (the npe2 / stevedore pattern).
 
 Two distributions registering the same name in one group: the first found on
 ``sys.path`` wins (it is what :func:`load` returns) and the others are listed
@@ -33,35 +32,27 @@ from __future__ import annotations
 import functools
 import inspect
 import sys
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib.metadata import EntryPoint, entry_points
-from typing import TYPE_CHECKING, Any, Literal, Protocol, Union, runtime_checkable
+from typing import Any, Literal
+
+import yaml
 
 from srlplan.errors import SrlplanInputError
 
-if TYPE_CHECKING:  # pragma: no cover - typing only
-    from srlplan.body import BodySpec
-    from srlplan.modules.types import ModuleSpec
-
-PluginKind = Literal["bodies", "modules", "interfaces", "hardware", "observers"]
-KINDS: tuple[PluginKind, ...] = ("bodies", "modules", "interfaces", "hardware", "observers")
+#: The plugin kinds: entry-point group ``srlplan.<kind>`` -> the singular used in messages.
+#: Adding a kind is one line here (and its check, beside its types).
+KINDS: dict[str, str] = {
+    "bodies": "body",
+    "modules": "module",
+    "interfaces": "interface",
+    "hardware": "hardware",
+    "observers": "observer",
+}
 Status = Literal["ok", "error", "not-loaded"]
-
-
-@runtime_checkable
-class BodyPlugin(Protocol):
-    """A body plugin: called with keyword parameters (all optional), returns a BodySpec."""
-
-    def __call__(self, **params: Any) -> BodySpec: ...
-
-
-class ModuleFactory(Protocol):
-    """A module plugin given as a factory: ``() -> ModuleSpec``."""
-
-    def __call__(self) -> ModuleSpec: ...
-
-
-ModulePlugin = Union["ModuleSpec", ModuleFactory]
+#: What a kind's check is: the reason an object is not a plugin of that kind, or ``None``.
+Check = Callable[[Any], "str | None"]
 
 
 @dataclass(frozen=True)
@@ -86,7 +77,12 @@ class PluginRecord:
                 "version": self.version, "status": self.status, "error": self.error}
 
 
-def _group(kind: str) -> str:
+def group(kind: str) -> str:
+    """The entry-point group of ``kind`` (``srlplan.<kind>``).
+
+    Raises:
+        ValueError: not one of :data:`KINDS`.
+    """
     if kind not in KINDS:
         raise ValueError(f"unknown plugin kind {kind!r}; expected one of {', '.join(KINDS)}")
     return f"srlplan.{kind}"
@@ -100,15 +96,15 @@ def _dist_of(ep: EntryPoint) -> tuple[str | None, str | None]:
 
 
 @functools.lru_cache(maxsize=16)
-def _scan(group: str, search_path: tuple[str, ...]) -> tuple[EntryPoint, ...]:
-    """The installed entry points of ``group`` for one ``sys.path``.
+def _scan(group_name: str, search_path: tuple[str, ...]) -> tuple[EntryPoint, ...]:
+    """The installed entry points of ``group_name`` for one ``sys.path``.
 
     Scanning every distribution's metadata costs ~20 ms, and a solve resolves
     plugins a few times, so the scan is memoised per ``sys.path`` (a changed path,
     e.g. a test that adds a plugin folder, scans again). A package installed into
     an unchanged path while the process runs is seen by the next process.
     """
-    return tuple(entry_points(group=group))
+    return tuple(entry_points(group=group_name))
 
 
 def _all_entry_points(kind: str) -> list[tuple[EntryPoint, str | None]]:
@@ -117,7 +113,7 @@ def _all_entry_points(kind: str) -> list[tuple[EntryPoint, str | None]]:
     distribution found twice on sys.path) are dropped."""
     seen: dict[str, tuple[str, str | None]] = {}
     out: list[tuple[EntryPoint, str | None]] = []
-    for ep in _scan(_group(kind), tuple(sys.path)):
+    for ep in _scan(group(kind), tuple(sys.path)):
         package, _ = _dist_of(ep)
         if ep.name in seen:
             value, first_pkg = seen[ep.name]
@@ -139,8 +135,7 @@ def names(kind: str) -> list[str]:
     return sorted(_entry_points(kind))
 
 
-# --------------------------------------------------------------------------- protocol checks
-
+# --------------------------------------------------------------- generic checks (used by the kinds)
 def _protocol_methods(proto: type) -> dict[str, inspect.Signature]:
     """Public methods a Protocol class declares, with their signatures."""
     return {n: inspect.signature(v) for n, v in vars(proto).items()
@@ -163,13 +158,21 @@ def _fits(sig_proto: inspect.Signature, member: Any) -> bool:
     return True
 
 
-def _check_backend_class(obj: Any, proto: type) -> str | None:
+def check_class_implements(obj: Any, proto: type,
+                           attributes: Mapping[str, tuple[Callable[[Any], bool], str]]) -> str | None:
+    """Why the class ``obj`` does not implement the Protocol ``proto``; ``None`` when it does.
+
+    ``attributes``: class attributes it must declare, name -> (test of the value, the
+    declaration to name in the message), e.g. ``{"name": (is_str, "name: str")}``; every
+    public method of ``proto`` must be callable with the protocol's positional arguments.
+    """
     label = proto.__name__
     if not isinstance(obj, type):
         return f"expected a class implementing {label}, got {type(obj).__name__} {obj!r}"
     problems = []
-    if not isinstance(getattr(obj, "name", None), str):
-        problems.append("class attribute 'name: str' missing")
+    for attr, (ok, declaration) in attributes.items():
+        if not ok(getattr(obj, attr, None)):
+            problems.append(f"class attribute '{declaration}' missing")
     for meth, sig in _protocol_methods(proto).items():
         member = getattr(obj, meth, None)
         if member is None or not callable(member):
@@ -181,7 +184,8 @@ def _check_backend_class(obj: Any, proto: type) -> str | None:
     return None
 
 
-def _check_callable_no_required(obj: Any, what: str) -> str | None:
+def check_callable_no_required(obj: Any, what: str) -> str | None:
+    """Why ``obj`` is not a callable with no required arguments (``what`` names it)."""
     if not callable(obj):
         return f"expected {what}, got {type(obj).__name__} {obj!r}"
     try:
@@ -194,48 +198,25 @@ def _check_callable_no_required(obj: Any, what: str) -> str | None:
     return None
 
 
-def check(kind: str, obj: Any) -> str | None:
-    """Why ``obj`` does not satisfy the protocol of ``kind``; ``None`` when it does.
-
-    bodies: a callable whose parameters all have defaults (``(**params) -> BodySpec``;
-    the returned type is checked when called, see :func:`make_body`).
-    modules: a ``ModuleSpec`` or a callable with no required arguments.
-    interfaces / hardware: a class with a ``name: str`` attribute and every method
-    of ``InterfaceBackend`` / ``HardwareBackend`` callable with the protocol's arity.
-    """
-    _group(kind)
-    if kind == "bodies":
-        return _check_callable_no_required(obj, "a callable (**params) -> BodySpec")
-    if kind == "modules":
-        from srlplan.modules.types import ModuleSpec
-
-        if isinstance(obj, ModuleSpec):
-            return None
-        return _check_callable_no_required(obj, "a ModuleSpec or a callable () -> ModuleSpec")
-    if kind == "observers":
-        from srlplan.observers.base import MountObserver
-
-        return _check_backend_class(obj, MountObserver)
-    from srlplan.backends.base import HardwareBackend, InterfaceBackend
-
-    return _check_backend_class(obj, InterfaceBackend if kind == "interfaces" else HardwareBackend)
-
-
-def _load_checked(kind: str, ep: EntryPoint) -> tuple[Any, str | None]:
-    """(object, None) or (None, reason): import errors and protocol misfits alike."""
+# ----------------------------------------------------------------------------- loading
+def _load_checked(ep: EntryPoint, check: Check | None) -> tuple[Any, str | None]:
+    """(object, None) or (None, reason): import errors and check failures alike."""
     try:
         obj = ep.load()
     except (Exception, SystemExit) as exc:  # noqa: BLE001 - a broken plugin is a record
         return None, f"import failed: {type(exc).__name__}: {exc}"
-    reason = check(kind, obj)
+    reason = check(obj) if check is not None else None
     return (None, reason) if reason else (obj, None)
 
 
-def discover(import_all: bool = True, kinds: tuple[str, ...] = KINDS) -> list[PluginRecord]:
-    """Every plugin of every kind in ``kinds``, importing and checking each when ``import_all``.
+def discover(import_all: bool = True, kinds: tuple[str, ...] = tuple(KINDS),
+             checks: Mapping[str, Check] | None = None) -> list[PluginRecord]:
+    """Every plugin of every kind in ``kinds``, importing each when ``import_all`` and
+    applying ``checks[kind]`` (a kind without a check: importing is the check).
 
     Never raises for a broken plugin: its record has ``status="error"`` and the reason.
     """
+    checks = checks or {}
     records = []
     for kind in kinds:
         eps = sorted(_all_entry_points(kind), key=lambda e: e[0].name)
@@ -247,58 +228,38 @@ def discover(import_all: bool = True, kinds: tuple[str, ...] = KINDS) -> list[Pl
                 status, error = "error", (f"name {ep.name!r} is already registered by "
                                           f"{shadowed_by}; this one is never loaded")
             elif import_all:
-                obj, error = _load_checked(kind, ep)
+                obj, error = _load_checked(ep, checks.get(kind))
                 status = "error" if error else "ok"
             records.append(PluginRecord(kind, ep.name, package, version, ep.value,
                                         status, error, obj))
     return records
 
 
-def _singular(kind: str) -> str:
-    return {"bodies": "body", "modules": "module", "interfaces": "interface",
-            "observers": "observer"}.get(kind, kind)
-
-
-def load(kind: str, name: str, *, source: str = "<cli>", field: str = "") -> Any:
-    """Import, check and return the object registered as ``name`` in ``kind``.
+def load(kind: str, name: str, check: Check | None = None, *, source: str = "<cli>",
+         field: str = "") -> Any:
+    """Import the object registered as ``name`` in ``kind``, apply ``check``, return it.
 
     Raises:
         SrlplanInputError: unknown name (the message lists the known names), or the
-            plugin failed to import, or it does not satisfy its kind's protocol.
+            plugin failed to import, or it does not pass ``check``.
     """
     eps = _entry_points(kind)
     if name not in eps:
         known = ", ".join(sorted(eps)) or "none installed"
         raise SrlplanInputError(source, field or kind,
-                                f"unknown {_singular(kind)} plugin {name!r}; expected one of: {known}")
-    obj, reason = _load_checked(kind, eps[name])
+                                f"unknown {KINDS[kind]} plugin {name!r}; expected one of: {known}")
+    obj, reason = _load_checked(eps[name], check)
     if reason:
-        raise SrlplanInputError(source, field or kind, f"{_singular(kind)} plugin {name!r}: {reason}")
+        raise SrlplanInputError(source, field or kind, f"{KINDS[kind]} plugin {name!r}: {reason}")
     return obj
 
 
-def load_module_spec(kind: str, *, source: str = "<cli>", field: str = "modules") -> ModuleSpec:
-    """Resolve a module kind name to a ``ModuleSpec`` through ``srlplan.modules``.
-
-    Raises:
-        SrlplanInputError: unknown or broken plugin, a factory that fails with a
-            TypeError/ValueError (e.g. an invalid ``ModuleSpec``), or a result that is
-            not a ``ModuleSpec`` (the same rules as :func:`make_body`).
-    """
-    from srlplan.modules.types import ModuleSpec
-
-    obj = load("modules", kind, source=source, field=field)
-    if isinstance(obj, ModuleSpec):
-        return obj
-    return _call_factory("modules", kind, obj, {}, ModuleSpec, "failed", source, field)
-
-
-def _call_factory(kind: str, name: str, factory: Any, params: dict[str, Any], expected: type,
-                  failed: str, source: str, field: str) -> Any:
+def call_factory(kind: str, name: str, factory: Any, params: dict[str, Any], expected: type,
+                 failed: str, source: str, field: str) -> Any:
     """``factory(**params)``, checked: the plugin's own SrlplanInputError passes through, a
     TypeError/ValueError (pydantic's ValidationError is one) or a result that is not an
     ``expected`` becomes an SrlplanInputError naming the plugin."""
-    label = f"{_singular(kind)} plugin {name!r}"
+    label = f"{KINDS[kind]} plugin {name!r}"
     try:
         out = factory(**params)
     except SrlplanInputError:
@@ -322,8 +283,6 @@ def parse_plugin_ref(ref: str, *, source: str = "<cli>", field: str = "body") ->
         SrlplanInputError: empty name, an item without ``=``, an empty or repeated key,
             or a value that is not a scalar.
     """
-    import yaml
-
     name, sep, rest = ref.partition(":")
     name = name.strip()
     if not name:
@@ -347,19 +306,3 @@ def parse_plugin_ref(ref: str, *, source: str = "<cli>", field: str = "body") ->
                                                    f"true/false or a word, got {value!r}")
         params[key] = parsed
     return name, params
-
-
-def make_body(name: str, params: dict[str, Any] | None = None, *, source: str = "<cli>",
-              field: str = "body") -> BodySpec:
-    """Call the body plugin ``name`` with ``params`` and check it returns a ``BodySpec``.
-
-    Raises:
-        SrlplanInputError: unknown or broken plugin, parameters the plugin rejects
-            (its own SrlplanInputError passes through; a TypeError/ValueError becomes
-            one), or a result that is not a BodySpec.
-    """
-    from srlplan.body import BodySpec
-
-    factory = load("bodies", name, source=source, field=field)
-    return _call_factory("bodies", name, factory, params or {}, BodySpec, "rejected its parameters",
-                         source, field)

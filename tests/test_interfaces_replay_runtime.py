@@ -11,6 +11,7 @@ import numpy as np
 from srlplan.backends.hardware.sim import SimArm
 from srlplan.backends.interfaces.keyboard import KeyboardInterface
 from srlplan.backends.interfaces.replay import ReplayInterface
+from srlplan.compose import JsonlLog
 from srlplan.control.config import default_controller_config
 from srlplan.control.qp import QPController
 from srlplan.control.runtime import Runtime
@@ -25,7 +26,8 @@ def _run(interface, options, log, duration):
     dt = float(cfg.solver.dt)
     hw = SimArm(dt=dt, mount_pose=np.eye(4).tolist())
     return Runtime(ARM, QPController(cfg), hw, interface, SafetyFilter.from_config(cfg), dt=dt,
-                   duration=duration, realtime=False, log=log, interface_options=options).run()
+                   duration=duration, realtime=False, log=JsonlLog(log),
+                   interface_options=options).run()
 
 
 def _ticks(path):

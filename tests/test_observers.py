@@ -23,6 +23,7 @@ from srlplan.observers.base import MountGuard, MountObserver, ObserverContext, m
 from srlplan.observers.board_imu import BoardImuObserver
 from srlplan.observers.static import StaticObserver
 from srlplan.observers.udp import UdpObserver, parse_datagram
+from srlplan.cli.plugins import CHECKS
 from srlplan.plugins import discover, load
 
 CHEST = np.eye(4)
@@ -95,7 +96,7 @@ def test_static_needs_a_mount_pose_and_rejects_unknown_options():
 
 
 def test_observers_are_plugins_listed_and_checked():
-    recs = {r.name: r for r in discover(kinds=("observers",))}
+    recs = {r.name: r for r in discover(kinds=("observers",), checks=CHECKS)}
     assert {"static", "sim-wearer", "board-imu", "udp"} <= set(recs)
     assert all(recs[n].status == "ok" for n in ("static", "sim-wearer", "board-imu", "udp"))
     for name in ("static", "udp"):

@@ -12,8 +12,11 @@ from pathlib import Path
 import pytest
 
 from srlplan import plugins
+from srlplan.backends.base import check_hardware_plugin, check_interface_plugin
+from srlplan.body.load import check_body_plugin
+from srlplan.cli.plugins import CHECKS
 from srlplan.errors import SrlplanInputError
-from srlplan.modules.types import STRONG, ModuleSpec
+from srlplan.modules.types import STRONG, ModuleSpec, check_module_plugin, load_module_spec
 
 BROKEN_MODULE = "srlplan_test_broken_plugin"
 BAD_PROTOCOL_MODULE = "srlplan_test_bad_protocol"
@@ -89,7 +92,7 @@ def _by_name(records, kind, name):
 
 
 def test_builtins_are_entry_points_and_load():
-    records = plugins.discover()
+    records = plugins.discover(checks=CHECKS)
     for kind, name in [("modules", "strong"), ("modules", "lightweight"),
                        ("interfaces", "joystick"), ("interfaces", "keyboard"),
                        ("interfaces", "replay")]:
@@ -97,7 +100,7 @@ def test_builtins_are_entry_points_and_load():
         assert rec.package == "srlplan" and rec.version
         assert rec.status == "ok", rec.error
     assert plugins.load("modules", "strong") is STRONG
-    assert plugins.load_module_spec("lightweight").kind == "lightweight"
+    assert load_module_spec("lightweight").kind == "lightweight"
     assert "joystick" in plugins.names("interfaces")
 
 
@@ -109,7 +112,7 @@ def test_listing_does_not_import(third_party):
 
 
 def test_broken_plugin_is_a_record_not_a_crash(third_party):
-    recs = plugins.discover()
+    recs = plugins.discover(checks=CHECKS)
     bad = _by_name(recs, "interfaces", "exploding")[0]
     assert bad.status == "error" and bad.package == "broken-plugins" and bad.version == "0.3"
     assert "RuntimeError: plugin exploded at import" in bad.error
@@ -120,7 +123,7 @@ def test_broken_plugin_is_a_record_not_a_crash(third_party):
 
 
 def test_protocol_misfits_are_errors_with_reasons(third_party):
-    recs = plugins.discover()
+    recs = plugins.discover(checks=CHECKS)
     notcls = _by_name(recs, "interfaces", "notaclass")[0]
     assert notcls.status == "error" and "expected a class implementing InterfaceBackend" in notcls.error
     half = _by_name(recs, "hardware", "halfarm")[0]
@@ -131,7 +134,7 @@ def test_protocol_misfits_are_errors_with_reasons(third_party):
 
 
 def test_name_clash_first_wins_and_shadow_is_listed(third_party):
-    strong = _by_name(plugins.discover(), "modules", "strong")
+    strong = _by_name(plugins.discover(checks=CHECKS), "modules", "strong")
     packages = {r.package: r for r in strong}
     assert set(packages) == {"srlplan", "broken-plugins"}
     # sys.path order: the tmp dir was prepended, so the third-party one wins
@@ -141,11 +144,11 @@ def test_name_clash_first_wins_and_shadow_is_listed(third_party):
 
 def test_failing_module_factory_is_an_input_error(third_party):
     with pytest.raises(SrlplanInputError) as info:
-        plugins.load_module_spec("badspec", source="plan.yaml", field="chosen.modules")
+        load_module_spec("badspec", source="plan.yaml", field="chosen.modules")
     assert (info.value.file, info.value.field) == ("plan.yaml", "chosen.modules")
     assert "module plugin 'badspec' failed: ValidationError" in info.value.message
     with pytest.raises(SrlplanInputError, match="'nospec' returned NoneType, expected a ModuleSpec"):
-        plugins.load_module_spec("nospec")
+        load_module_spec("nospec")
 
 
 def test_unknown_plugin_lists_known_names():
@@ -158,15 +161,26 @@ def test_unknown_plugin_lists_known_names():
 def test_check_accepts_the_builtin_classes_and_module_factories():
     from srlplan.backends.interfaces.joystick import JoystickInterface
 
-    assert plugins.check("interfaces", JoystickInterface) is None
-    assert plugins.check("hardware", JoystickInterface) is not None
-    assert plugins.check("modules", STRONG) is None
-    assert plugins.check("modules", lambda: ModuleSpec(kind="x", mass=0.1, motor_stall_torque=1,
-                                                       motor_mass=0.01)) is None
-    assert plugins.check("bodies", lambda stature=1.7: None) is None
-    assert "callable" in plugins.check("bodies", 3.0)
+    assert check_interface_plugin(JoystickInterface) is None
+    assert check_hardware_plugin(JoystickInterface) is not None
+    assert check_module_plugin(STRONG) is None
+    assert check_module_plugin(lambda: ModuleSpec(kind="x", mass=0.1, motor_stall_torque=1,
+                                                  motor_mass=0.01)) is None
+    assert check_body_plugin(lambda stature=1.7: None) is None
+    assert "callable" in check_body_plugin(3.0)
     with pytest.raises(ValueError):
-        plugins.check("sensors", STRONG)
+        plugins.group("sensors")
+
+
+def test_the_registry_is_a_leaf_and_generic_over_kinds():
+    """plugins.py imports nothing of srlplan's domain; the kinds are one table."""
+    import ast
+
+    tree = ast.parse(Path(plugins.__file__).read_text())
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | \
+        {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert {m for m in imported if m and m.startswith("srlplan")} == {"srlplan.errors"}
+    assert [plugins.group(k) for k in plugins.KINDS] == [f"srlplan.{k}" for k in plugins.KINDS]
 
 
 def _run_cli(*args, extra_path: Path | None = None):

@@ -11,10 +11,12 @@ import pytest
 from srlplan.backends.base import InterfaceBackend, JointState
 from srlplan.backends.interfaces.autonomous import AutonomousInterface
 from srlplan.cli.main import main
+from srlplan.compose import plan_interface_options
 from srlplan.control.config import default_controller_config
 from srlplan.errors import SrlplanInputError
 from srlplan.modules.arm import ArmModel
 from srlplan.modules.kinematics import arm_transforms
+from srlplan.planner import load_plan
 from srlplan.planner.plan import Plan, PlanChoice, plan_yaml
 from srlplan.planner.schema import Region
 from srlplan.plugins import load
@@ -103,20 +105,26 @@ def test_circle_and_waypoint_references_are_smooth_and_continuous():
     assert np.allclose(np.linalg.norm(p - [-0.3, 0.05, 1.2], axis=1), 0.02)
 
 
+def _from_plan(path):
+    """The options `srlplan run` gives an interface that declares uses_plan."""
+    return plan_interface_options(load_plan(path), path)
+
+
 def test_modes_and_paths_from_the_plan(tmp_path):
     path = _plan(tmp_path, hints={"trajectory": {"centre": (-0.26, 0.0, 1.24), "radius": 0.03,
                                                  "period_s": 4.0, "frame": "world"}})
+    assert "uses_plan" in AutonomousInterface.capabilities
     a = AutonomousInterface()
-    a.configure(ARM, {"plan": str(path)})
+    a.configure(ARM, _from_plan(path))
     assert a.mode == "circle" and a._circle["radius"] == 0.03
     a.activate(_state())
     p, _, _ = a.reference(np.linspace(2.0, 6.0, 50))
     assert np.allclose(np.linalg.norm(p - [-0.26, 0.0, 1.24], axis=1), 0.03)
     b = AutonomousInterface()
-    b.configure(ARM, {"plan": str(path), "mode": "waypoints", "waypoints": "regions"})
+    b.configure(ARM, {**_from_plan(path), "mode": "waypoints", "waypoints": "regions"})
     assert np.allclose(b._points, [[-0.26, 0.0, 1.24]])
     c = AutonomousInterface()
-    c.configure(ARM, {"plan": str(_plan(tmp_path, hints={"keep_level": True}, name="p2.yaml"))})
+    c.configure(ARM, _from_plan(_plan(tmp_path, hints={"keep_level": True}, name="p2.yaml")))
     assert c.mode == "keep-level"
 
 
@@ -197,7 +205,7 @@ def test_cup_stabilization_json_and_png(tmp_path, capsys):
 
 
 def test_fondue_stir_tracks_the_circle(tmp_path, capsys):
-    from srlplan.control.experiments import fondue_stir
+    from srlplan.experiments import fondue_stir
 
     r = fondue_stir(turns=0.5, ramp_s=1.0)
     e = r.metrics["tracking_error_mm"]

@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 from srlplan.backends.base import InterfaceCommand, JointState
 from srlplan.control.config import default_controller_config, joint_limit_arrays
 from srlplan.control.qp import QPController
-from srlplan.control.runtime import Runtime, build_hardware, parse_options
+from srlplan.compose import JsonlLog, build_hardware, parse_options
+from srlplan.control.runtime import Runtime
 from srlplan.control.safety import SafetyFilter
 from srlplan.errors import SrlplanInputError
 from srlplan.modules.arm import ArmModel
@@ -72,9 +73,9 @@ def _run(qp, iface, duration=0.2, log=None, realtime=False, controller=None, **h
     hw_ = _sim(**hw) if not realtime else build_hardware(
         "sim", {"mount_pose": MOUNT, **hw}, dt=DT, realtime=True)
     rt = Runtime(ARM, controller or qp, hw_, iface, SafetyFilter.from_config(CONFIG), dt=DT,
-                 duration=duration, realtime=realtime, log=log,
+                 duration=duration, realtime=realtime, log=None if log is None else JsonlLog(log),
                  on_tick=lambda rec, _hw: records.append(rec))
-    return rt.run(), records, hw_
+    return rt.run(), records, hw_, rt
 
 
 def _assert_safe(records, start_theta):
@@ -131,18 +132,19 @@ interface_commands = st.builds(
 @given(cmds=st.lists(interface_commands, min_size=5, max_size=30), seed=st.integers(0, 50))
 def test_random_interface_input_never_leaves_the_limits(qp, cmds, seed):
     iface = Scripted(cmds)
-    summary, records, hw = _run(qp, iface, duration=len(cmds) * DT,
+    summary, records, hw, rt = _run(qp, iface, duration=len(cmds) * DT,
                                 servo={"seed": seed}, initial_theta_deg=float(6 + seed * 1.5))
     assert summary.ticks == len(cmds) and summary.stopped_by == "duration"
     _assert_safe(records, np.full(6, np.radians(6 + seed * 1.5)))
     assert iface.calls == ["configure", "activate", "deactivate"]
-    assert hw.state_name == "inactive"
+    # the loop drove the hardware's lifecycle: deactivated (holding), then cleaned up
+    assert rt.hardware.history == ["unconfigured", "inactive", "active", "inactive", "unconfigured"]
 
 
 def test_large_steps_toward_the_limits_are_rate_limited_and_clamped(qp):
     far = [InterfaceCommand(kind="joint_position", joint_position=np.full(6, 5.0 * (-1) ** k))
            for k in range(60)]
-    summary, records, _ = _run(qp, Scripted(far), duration=0.3)
+    summary, records, _, _ = _run(qp, Scripted(far), duration=0.3)
     _assert_safe(records, np.full(6, np.radians(45.0)))
     assert summary.safety_events.get("rate_limit", 0) + summary.safety_events.get("brake", 0) > 0
 
@@ -170,7 +172,7 @@ class FailingController:
 def test_solver_failure_holds_the_last_safe_command(qp):
     moving = [InterfaceCommand(kind="joint_velocity", joint_velocity=np.full(6, 0.5))] * 40
     ctrl = FailingController(qp, fail_ticks={20, 21}, raise_ticks={30})
-    summary, records, _ = _run(qp, Scripted(moving), duration=0.2, controller=ctrl)
+    summary, records, _, _ = _run(qp, Scripted(moving), duration=0.2, controller=ctrl)
     for k in (20, 21, 30):
         r = records[k]
         assert np.array_equal(r["command"]["theta_d"], records[k - 1]["command"]["theta_d"]), k
@@ -188,7 +190,7 @@ def test_log_is_json_lines_with_header_ticks_summary(qp, tmp_path):
     cmds = [InterfaceCommand(kind="ee_velocity", frame="world",
                              ee_linear_velocity=np.array([0.0, 0.0, 0.02]))] * 10
     cmds[4] = InterfaceCommand(kind="joint_position", joint_position=np.full(6, np.nan))
-    summary, _, _ = _run(qp, Scripted(cmds), duration=0.05, log=log)
+    summary, _, _, _ = _run(qp, Scripted(cmds), duration=0.05, log=log)
     lines = log.read_text().splitlines()
     recs = [json.loads(x) for x in lines]
     assert [r["type"] for r in recs] == ["header"] + ["tick"] * 10 + ["summary"]
@@ -210,10 +212,10 @@ def test_sigint_stops_cleanly_with_the_arm_holding(qp, tmp_path):
     iface = Scripted([InterfaceCommand(kind="joint_velocity", joint_velocity=np.full(6, 0.4))] * 500,
                      at_tick=25, action=lambda: os.kill(os.getpid(), signal.SIGINT))
     before = signal.getsignal(signal.SIGINT)
-    summary, records, hw = _run(qp, iface, duration=None, log=log)
+    summary, records, hw, rt = _run(qp, iface, duration=None, log=log)
     assert summary.stopped_by == "sigint" and summary.ticks == 26
     assert signal.getsignal(signal.SIGINT) is before
-    assert hw.state_name == "inactive" and iface.calls[-1] == "deactivate"
+    assert rt.hardware.history[-2:] == ["inactive", "unconfigured"] and iface.calls[-1] == "deactivate"
     # holding: the sim's command is a zero-velocity hold where the arm is, next to the
     # last safe command (the servo lags it by a few milliradians)
     assert not np.any(hw._command.dtheta_d)
@@ -223,28 +225,28 @@ def test_sigint_stops_cleanly_with_the_arm_holding(qp, tmp_path):
 
 
 def test_hardware_fault_stops_and_calls_on_error(qp):
-    summary, records, hw = _run(qp, Scripted([]), duration=1.0, fault_at=0.05)
+    summary, records, hw, rt = _run(qp, Scripted([]), duration=1.0, fault_at=0.05)
     assert summary.stopped_by == "fault" and "injected" in summary.error
-    assert hw.state_name == "error"
+    assert rt.hardware.history[-3:] == ["active", "error", "unconfigured"]   # on_error, cleanup
     assert 9 <= summary.ticks <= 11
 
 
 def test_a_fault_on_the_last_tick_is_still_a_fault(qp):
-    summary, _, _ = _run(qp, Scripted([]), duration=1.0, fault_at=0.05)
+    summary, _, _, _ = _run(qp, Scripted([]), duration=1.0, fault_at=0.05)
     n = summary.ticks                      # the fault was read at the end of tick n - 1
-    summary, records, hw = _run(qp, Scripted([]), duration=n * DT, fault_at=0.05)
+    summary, records, hw, rt = _run(qp, Scripted([]), duration=n * DT, fault_at=0.05)
     assert summary.ticks == n and records[-1]["k"] == n - 1
-    assert summary.stopped_by == "fault" and hw.state_name == "error"
+    assert summary.stopped_by == "fault" and rt.hardware.history[-2] == "error"
 
 
 def test_interface_can_end_the_run(qp):
-    summary, _, _ = _run(qp, Scripted([], stop_after=7), duration=None)
+    summary, _, _, _ = _run(qp, Scripted([], stop_after=7), duration=None)
     assert summary.stopped_by == "interface" and summary.ticks == 7
 
 
 def test_realtime_paces_the_loop(qp):
     t0 = time.perf_counter()
-    summary, records, _ = _run(qp, Scripted([]), duration=0.25, realtime=True)
+    summary, records, _, _ = _run(qp, Scripted([]), duration=0.25, realtime=True)
     wall = time.perf_counter() - t0
     assert summary.ticks == 50 and wall >= 0.25
     # with clock "wall" the simulation advanced by the real elapsed time of the loop: at
@@ -277,10 +279,11 @@ def test_a_crashing_interface_still_leaves_the_arm_holding(qp, tmp_path):
     iface = Scripted([], at_tick=5, action=boom)
     hw = _sim()
     rt = Runtime(ARM, qp, hw, iface, SafetyFilter.from_config(CONFIG), dt=DT, duration=1.0,
-                 realtime=False, log=log)
+                 realtime=False, log=JsonlLog(log))
     with pytest.raises(KeyError):
         rt.run()
-    assert hw.state_name == "inactive" and not np.any(hw._command.dtheta_d)
+    assert rt.hardware.history[-2:] == ["inactive", "unconfigured"]
+    assert not np.any(hw._command.dtheta_d)
     last = json.loads(log.read_text().splitlines()[-1])
     assert last["type"] == "summary" and last["stopped_by"] == "error" and last["ticks"] == 5
 
@@ -313,11 +316,14 @@ class _NanActivation:
         self.calls.append("on_error")
         self._hw.on_error()
 
+    def cleanup(self):
+        self._hw.cleanup()
+
 
 def test_a_non_finite_state_at_activation_is_a_fault_not_a_crash(qp, tmp_path):
     hw = _NanActivation(_sim())
     rt = Runtime(ARM, qp, hw, Scripted([]), SafetyFilter.from_config(CONFIG), dt=DT,
-                 duration=0.1, realtime=False, log=tmp_path / "run.jsonl")
+                 duration=0.1, realtime=False, log=JsonlLog(tmp_path / "run.jsonl"))
     summary = rt.run()
     assert summary.stopped_by == "fault" and "non-finite" in summary.error
     assert hw.calls == ["on_error"]          # nothing commanded, the backend holds/stops
@@ -331,23 +337,24 @@ def test_a_crashing_interface_deactivate_still_holds_and_powers_down(qp, tmp_pat
     hw = _sim()
     log = tmp_path / "run.jsonl"
     rt = Runtime(ARM, qp, hw, iface, SafetyFilter.from_config(CONFIG), dt=DT, duration=0.05,
-                 realtime=False, log=log)
+                 realtime=False, log=JsonlLog(log))
     with pytest.raises(RuntimeError):
         rt.run()
-    assert hw.state_name == "inactive" and not np.any(hw._command.dtheta_d)
+    assert rt.hardware.history[-2:] == ["inactive", "unconfigured"]
+    assert not np.any(hw._command.dtheta_d)
     assert json.loads(log.read_text().splitlines()[-1])["type"] == "summary"
 
 
 def test_an_unwritable_log_is_an_input_error_before_anything_moves(qp, tmp_path):
+    # the composition root opens the log before it builds the loop: nothing is configured
     hw = _sim()
-    rt = Runtime(ARM, qp, hw, Scripted([]), SafetyFilter.from_config(CONFIG), dt=DT,
-                 duration=0.05, realtime=False, log=tmp_path)
     with pytest.raises(SrlplanInputError) as exc:
-        rt.run()
-    assert exc.value.field == "--log" and hw.state_name == "unconfigured"
+        Runtime(ARM, qp, hw, Scripted([]), SafetyFilter.from_config(CONFIG), dt=DT,
+                duration=0.05, realtime=False, log=JsonlLog(tmp_path)).run()
+    assert exc.value.field == "--log" and hw.servo is None    # never configured
     before = signal.getsignal(signal.SIGINT)
     (tmp_path / "file").write_text("")
     with pytest.raises(SrlplanInputError):
         Runtime(ARM, qp, _sim(), Scripted([]), SafetyFilter.from_config(CONFIG), dt=DT,
-                duration=0.05, realtime=False, log=tmp_path / "file" / "run.jsonl").run()
+                duration=0.05, realtime=False, log=JsonlLog(tmp_path / "file" / "run.jsonl")).run()
     assert signal.getsignal(signal.SIGINT) is before

@@ -16,6 +16,7 @@ from srlplan.backends.hardware.sim import (
     WearerProfile,
     gravity_function,
 )
+from srlplan.control.lifecycle import ManagedHardware
 from srlplan.errors import HardwareFault, SrlplanInputError
 from srlplan.modules.arm import ArmModel
 from srlplan.modules.types import LIGHTWEIGHT, STRONG
@@ -172,22 +173,23 @@ def test_wearer_moves_the_mount_about_the_pivot():
 
 def test_simarm_is_a_hardware_plugin_with_lifecycle():
     cls = load("hardware", "sim")
-    assert cls is SimArm
-    arm = cls(mount_pose=EYE, servo={"noise_std": 0.0, "resolution": 0.0}, gravity=False)
-    assert isinstance(arm, HardwareBackend)
+    assert cls is SimArm and "simulated" in cls.capabilities
+    sim = cls(mount_pose=EYE, servo={"noise_std": 0.0, "resolution": 0.0}, gravity=False)
+    assert isinstance(sim, HardwareBackend)
+    arm = ManagedHardware(sim)           # the lifecycle as the runtime drives it
     with pytest.raises(HardwareFault):
         arm.activate()  # not configured
     arm.configure(ARM)
-    assert arm.state_name == "inactive"
+    assert arm.state == "inactive"
     with pytest.raises(HardwareFault):
         arm.write(JointCommand(np.zeros(6), np.zeros(6)))
     s0 = arm.activate()
-    assert arm.state_name == "active"
+    assert arm.state == "active"
     assert s0.theta.shape == (6,) and s0.mount.shape == (4, 4)
     # the command after activate is the measured state: reading without writing holds
     for _ in range(50):
         s = arm.read()
-    assert np.allclose(arm.true_state[0], s0.theta, atol=1e-3)
+    assert np.allclose(sim.true_state[0], s0.theta, atol=1e-3)
     assert s.t == pytest.approx(50 * 0.005)
     with pytest.raises(HardwareFault):
         arm.write(JointCommand(np.full(6, np.nan), np.zeros(6)))
@@ -196,9 +198,13 @@ def test_simarm_is_a_hardware_plugin_with_lifecycle():
     arm.write(JointCommand(s0.theta + 0.1, np.zeros(6)))
     for _ in range(100):
         arm.read()
-    assert np.allclose(arm.true_state[0], s0.theta + 0.1, atol=2e-3)
+    assert np.allclose(sim.true_state[0], s0.theta + 0.1, atol=2e-3)
     arm.deactivate()
-    assert arm.state_name == "inactive"
+    assert arm.state == "inactive"
+    t_held = arm.read().t
+    assert arm.read().t == t_held        # powered down: the simulation no longer advances
+    arm.cleanup()
+    assert arm.state == "unconfigured"
 
 
 def test_gravity_torque_is_the_gradient_of_the_potential():
@@ -237,8 +243,9 @@ def test_gravity_sags_then_integral_action_recovers():
 
 
 def test_simarm_mount_follows_the_wearer_and_faults_on_request():
-    arm = SimArm(mount_pose=EYE, wearer={"kind": "fig5b", "rest_s": 0.0, "move_s": 0.5},
+    sim = SimArm(mount_pose=EYE, wearer={"kind": "fig5b", "rest_s": 0.0, "move_s": 0.5},
                  fault_at=0.2)
+    arm = ManagedHardware(sim)
     arm.configure(ARM)
     arm.activate()
     states = [arm.read() for _ in range(60)]
@@ -246,7 +253,9 @@ def test_simarm_mount_follows_the_wearer_and_faults_on_request():
     assert max(tilt) > 20.0
     assert states[10].fault is None and states[-1].fault == "injected"
     arm.on_error()
-    assert arm.state_name == "error"
+    assert arm.state == "error"
+    held = sim._command                  # holds where the arm is
+    assert not np.any(held.dtheta_d) and np.allclose(held.theta_d, sim.true_state[0])
 
 
 @pytest.mark.parametrize("opts, field", [

@@ -16,6 +16,7 @@ from srlplan.backends import protocol as P
 from srlplan.backends.base import HardwareBackend, JointCommand
 from srlplan.backends.emulator import DeviceEmulator, JoystickScript
 from srlplan.backends.hardware.robogami_serial import RobogamiSerial
+from srlplan.control.lifecycle import ManagedHardware
 from srlplan.errors import HardwareFault, SrlplanInputError
 from srlplan.modules.arm import ArmModel
 
@@ -118,12 +119,12 @@ def test_config_mismatch(emu, modules, field):
 
 
 def test_lifecycle_tracking_and_joystick(emu):
-    hw = RobogamiSerial(port=emu.slave_path)
+    hw = ManagedHardware(RobogamiSerial(port=emu.slave_path))   # as the runtime drives it
     with pytest.raises(HardwareFault):
         hw.read()
     arm = ArmModel(placement="chest", modules=["strong", "lightweight"])
     hw.configure(arm)
-    assert hw.config.n_motors == 6 and hw.config.protocol_version == P.PROTOCOL_VERSION
+    assert hw.part.config.n_motors == 6 and hw.part.config.protocol_version == P.PROTOCOL_VERSION
     with pytest.raises(HardwareFault):
         hw.write(JointCommand(np.zeros(6), np.zeros(6)))
     s0 = hw.activate()
@@ -139,10 +140,11 @@ def test_lifecycle_tracking_and_joystick(emu):
     assert state.joystick is not None and state.joystick.shape == (3,)
     expect = emu.options.joystick.angles(time.monotonic() - emu._t0)
     np.testing.assert_allclose(state.joystick, expect, atol=np.radians(3.0))
-    assert hw.stats["errors"] == {} and hw.fault is None
+    assert hw.part.stats["errors"] == {} and hw.part.fault is None
     hw.deactivate()
     assert _until(lambda: not emu.enabled)
-    hw.close()
+    hw.cleanup()
+    assert hw.part._ser is None
 
 
 def test_on_error_is_a_protective_stop(emu):

@@ -1,29 +1,48 @@
-"""Typed protocols of the runtime's pluggable backends.
+"""Typed protocols of the runtime's pluggable backends and their plugin checks.
 
-Lifecycle in the manner of ros2_control: a backend is created unconfigured;
-``configure`` brings it to *inactive* (link up, state readable); ``activate``
-to *active* (powered, accepting commands); every tick the runtime calls
-``read`` -> (interface, QP) -> ``write``; ``deactivate`` holds and powers down;
-``on_error`` is called after a fault and must leave the arm holding or stopped.
+Lifecycle in the manner of ros2_control, driven by the runtime loop
+(:mod:`srlplan.control.lifecycle` keeps the state; a backend only implements the
+transitions): a backend is created *unconfigured*; ``configure`` brings it to
+*inactive* (link up, state readable); ``activate`` to *active* (powered,
+accepting commands); every tick the runtime calls ``read`` -> (interface, QP)
+-> ``write``; ``deactivate`` holds and powers down (*inactive*); ``on_error`` is
+called after a fault and must leave the arm holding or stopped (*error*);
+``cleanup`` releases the link (*unconfigured*), after a clean stop or a fault.
 
 On ``activate`` a hardware backend sets its command to the measured state
 before enabling torque, so nothing jumps (Fig. S5: the joint-level PID then
 tracks (theta_d, dtheta_d)).
 
-Hardware backends are registered in the ``srlplan.hardware`` entry-point group,
-interface backends in ``srlplan.interfaces`` (see ``srlplan.plugins``).
+What a backend needs from the composition root beyond its options is declared in
+``capabilities`` (:data:`HARDWARE_CAPABILITIES`, :data:`INTERFACE_CAPABILITIES`),
+never probed. Hardware backends are registered in the ``srlplan.hardware``
+entry-point group, interface backends in ``srlplan.interfaces``
+(:mod:`srlplan.plugins`); :func:`check_hardware_plugin` and
+:func:`check_interface_plugin` are their kinds' checks.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal, Protocol, runtime_checkable
+from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from srlplan import plugins
 from srlplan.modules.arm import ArmModel
-from srlplan.modules.types import ModuleSpec
+
+#: Capabilities a hardware backend may declare, and what the composition root then does.
+HARDWARE_CAPABILITIES: dict[str, str] = {
+    "simulated": "gets the loop's dt, a lockstep or wall clock and the plan's mount pose "
+                 "(options dt, clock, mount_pose) unless the user set them; may run faster "
+                 "than real time (--no-realtime)",
+}
+#: Capabilities an interface backend may declare.
+INTERFACE_CAPABILITIES: dict[str, str] = {
+    "uses_plan": "gets the plan's task data as options (plan_keep_orientation, plan_tool_axis, "
+                 "plan_tip_offset, plan_path, plan_region_centres)",
+}
 
 
 def validate_options(model, options: dict, source: str, *, unknown: str = "unknown option",
@@ -44,21 +63,6 @@ def validate_options(model, options: dict, source: str, *, unknown: str = "unkno
         fld = ".".join(str(p) for p in err["loc"])
         msg = {"extra_forbidden": unknown, "missing": missing}.get(err["type"]) or err["msg"]
         raise SrlplanInputError(source, fld, msg) from None
-
-
-def motor_limits(specs: Sequence[ModuleSpec]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-motor limits of a module stack from its module types: (theta_min, theta_max,
-    motor_max_speed), each (3n,) module-major [rad, rad, rad/s] (Methods: the 5-85 deg
-    motor box; Fig. S1: the servo's no-load speed).
-
-    The one place these arrays are built: the QP bounds and the safety filter
-    (``joint_limit_arrays``, with the margin and velocity scale), the device emulator,
-    the serial backend's check of the device configuration and the sim's hard stops.
-    """
-    lo = np.repeat([s.theta_min for s in specs], 3).astype(float)
-    hi = np.repeat([s.theta_max for s in specs], 3).astype(float)
-    v = np.repeat([s.motor_max_speed for s in specs], 3).astype(float)
-    return lo, hi, v
 
 
 @dataclass(frozen=True)
@@ -116,9 +120,10 @@ class InterfaceCommand:
 
 @runtime_checkable
 class HardwareBackend(Protocol):
-    """An arm: simulated, or real over a link."""
+    """An arm: simulated, or real over a link. Instantiated with its options as keywords."""
 
-    name: str
+    name: ClassVar[str]
+    capabilities: ClassVar[frozenset[str]]
 
     def configure(self, arm: ArmModel) -> None: ...
     def activate(self) -> JointState: ...
@@ -126,15 +131,42 @@ class HardwareBackend(Protocol):
     def write(self, command: JointCommand) -> None: ...
     def deactivate(self) -> None: ...
     def on_error(self) -> None: ...
+    def cleanup(self) -> None: ...
 
 
 @runtime_checkable
 class InterfaceBackend(Protocol):
-    """A source of commands: joystick, keyboard, autonomous planner, replay."""
+    """A source of commands: joystick, keyboard, autonomous planner, replay.
+    Instantiated with no arguments; options arrive in ``configure``."""
 
-    name: str
+    name: ClassVar[str]
+    capabilities: ClassVar[frozenset[str]]
 
     def configure(self, arm: ArmModel, options: dict) -> None: ...
     def activate(self, state: JointState) -> None: ...
     def read(self, t: float, state: JointState) -> InterfaceCommand: ...
     def deactivate(self) -> None: ...
+
+
+def _is_name(v: Any) -> bool:
+    return isinstance(v, str)
+
+
+def _is_capabilities(v: Any) -> bool:
+    return isinstance(v, frozenset) and all(isinstance(c, str) for c in v)
+
+
+_BACKEND_ATTRIBUTES = {"name": (_is_name, "name: str"),
+                       "capabilities": (_is_capabilities, "capabilities: frozenset[str]")}
+
+
+def check_hardware_plugin(obj: Any) -> str | None:
+    """Why ``obj`` is not a hardware plugin: a class with ``name: str``,
+    ``capabilities: frozenset[str]`` and every method of :class:`HardwareBackend`
+    callable with the protocol's arity; ``None`` when it is one."""
+    return plugins.check_class_implements(obj, HardwareBackend, _BACKEND_ATTRIBUTES)
+
+
+def check_interface_plugin(obj: Any) -> str | None:
+    """Why ``obj`` is not an interface plugin (see :class:`InterfaceBackend`)."""
+    return plugins.check_class_implements(obj, InterfaceBackend, _BACKEND_ATTRIBUTES)

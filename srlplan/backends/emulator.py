@@ -51,11 +51,12 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from srlplan.backends import protocol as P
-from srlplan.backends.base import motor_limits, validate_options
+from srlplan.backends.base import validate_options
 from srlplan.backends.hardware.sim import (GRAVITY, JointServoModel, ServoParams, Wearer,
                                            WearerProfile, gravity_function)
 from srlplan.errors import SrlplanInputError
 from srlplan.geometry import matrix_quat
+from srlplan.modules.types import motor_limits
 
 FIRMWARE_VERSION = (1 << 16) | (1 << 8) | 0   # 1.1.0 (MOUNT_IMU), same as the firmware sketch
 

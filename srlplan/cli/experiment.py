@@ -1,5 +1,5 @@
 """``srlplan experiment``: the paper's control experiments in simulation
-(srlplan.control.experiments).
+(srlplan.experiments).
 
     srlplan experiment cup-stabilization [--json] [--png FILE] [--log FILE]
     srlplan experiment fondue-stir [--json] [--png FILE] [--log FILE] [--turns N]
@@ -38,7 +38,7 @@ def experiment(
                                   help="Run at wall-clock rate (default: as fast as possible)."),
 ) -> None:
     """Run an experiment on the simulated arm and wearer and print its figures."""
-    from srlplan.control import experiments as ex
+    from srlplan import experiments as ex
     from srlplan.errors import SrlplanInputError
     from srlplan.io import atomic_write_bytes
 

@@ -1,7 +1,7 @@
 """``srlplan plugins``: every installed plugin with its kind, package, version and status.
 
-Each plugin is imported and checked against its kind's protocol
-(:func:`srlplan.plugins.discover`); a plugin that fails is a row with its error,
+Each plugin is imported and checked by its kind's check (:data:`CHECKS`, through
+:func:`srlplan.plugins.discover`); a plugin that fails is a row with its error,
 never a crash. ``--json`` prints
 ``{"plugins": [{"kind", "name", "package", "version", "status", "error"}]}``.
 """
@@ -13,9 +13,22 @@ from typing import Optional
 
 import typer
 
+from srlplan.backends.base import check_hardware_plugin, check_interface_plugin
+from srlplan.body.load import check_body_plugin
 from srlplan.cli.main import app
 from srlplan.errors import SrlplanInputError
-from srlplan.plugins import KINDS, discover
+from srlplan.modules.types import check_module_plugin
+from srlplan.observers.base import check_observer_plugin
+from srlplan.plugins import KINDS, Check, discover
+
+#: Each kind's check, from the package that owns the kind's types (one line per kind).
+CHECKS: dict[str, Check] = {
+    "bodies": check_body_plugin,
+    "modules": check_module_plugin,
+    "interfaces": check_interface_plugin,
+    "hardware": check_hardware_plugin,
+    "observers": check_observer_plugin,
+}
 
 
 @app.command("plugins")
@@ -28,7 +41,7 @@ def plugins_command(
     if kind is not None and kind not in KINDS:
         raise SrlplanInputError("<cli>", "--kind", f"unknown kind {kind!r}; expected one of: "
                                                    f"{', '.join(KINDS)}")
-    records = discover(import_all=True, kinds=(kind,) if kind else KINDS)
+    records = discover(import_all=True, kinds=(kind,) if kind else tuple(KINDS), checks=CHECKS)
     if as_json:
         typer.echo(json.dumps({"plugins": [r.as_dict() for r in records]}, indent=2))
     else:

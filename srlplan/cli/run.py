@@ -1,4 +1,5 @@
-"""``srlplan run``: run a plan's controller in the fixed-rate loop (srlplan.control.runtime;
+"""``srlplan run``: run a plan's controller in the fixed-rate loop (srlplan.compose wires the
+plan to its parts, srlplan.control.runtime runs them;
 paper, Fig. S5: interface -> QP control policy -> joint PID, Methods "Quadratic
 Programming-based Control Policy").
 
@@ -47,13 +48,11 @@ def run(
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Run a plan on a hardware backend and print a summary."""
-    from srlplan.control.runtime import parse_options, run_plan
+    from srlplan.compose import hardware_class, parse_options, run_plan
     from srlplan.errors import SrlplanInputError
 
     if not realtime and hardware != "sim":
-        from srlplan.plugins import load
-
-        if not getattr(load("hardware", hardware, field="--hardware"), "simulated", False):
+        if "simulated" not in hardware_class(hardware).capabilities:
             raise SrlplanInputError("<cli>", "--no-realtime",
                                     f"hardware {hardware!r} is not simulated; it runs in real time")
     if no_log:

@@ -344,7 +344,7 @@ def joint_limit_arrays(config: "ControllerConfig"):
     no-load speed times ``velocity_scale``; a: ``acceleration``. Shared by the
     QP bounds and the safety filter, so both enforce the same numbers.
     """
-    from srlplan.backends.base import motor_limits
+    from srlplan.modules.types import motor_limits
 
     jl = config.constraints.joint_limits
     m = math.radians(jl.margin_deg)

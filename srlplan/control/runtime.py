@@ -9,23 +9,21 @@ One tick (period ``dt``, the controller's control period):
 3. ``controller.step(state, command)`` -> (JointCommand, StepInfo),
 4. :class:`srlplan.control.safety.SafetyFilter` -> the command actually sent,
 5. ``hardware.write(command)``, then ``hardware.read()`` -> the next state,
-6. one JSON-lines record (docs/runtime.md, "Log format").
+6. one record (docs/runtime.md, "Log format") to the run's log, if any.
 
-Hardware and interface are reached through their protocols only
-(:mod:`srlplan.backends.base`) and looked up through :func:`srlplan.plugins.load`.
-The lifecycle follows ros2_control: configure -> activate (command = measured
-state) -> ticks -> deactivate (hold); a fault calls ``on_error``. SIGINT ends
-the loop after the current tick, with the arm holding.
+The loop receives its parts, already built (:mod:`srlplan.compose` wires a plan
+file to them), and reaches them through their protocols only
+(:mod:`srlplan.backends.base`). It owns their lifecycle, ros2_control style
+(:mod:`srlplan.control.lifecycle`): configure -> activate (command = measured
+state) -> ticks -> deactivate (hold) -> cleanup; a fault calls ``on_error``, then
+``cleanup``. SIGINT ends the loop after the current tick, with the arm holding.
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
 import math
-import os
 import signal
-import tempfile
 import threading
 import time
 from collections import Counter
@@ -33,11 +31,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from srlplan.backends.base import InterfaceCommand, JointCommand, JointState
+from srlplan.backends.base import HardwareBackend, InterfaceBackend, InterfaceCommand, JointCommand, JointState
+from srlplan.control.lifecycle import ManagedHardware, ManagedInterface
 from srlplan.control.safety import SafetyFilter
 from srlplan.errors import HardwareFault, SrlplanInputError
 from srlplan.modules.arm import ArmModel
@@ -79,39 +78,15 @@ def interface_command_record(cmd: InterfaceCommand) -> dict:
             "joint_velocity": jsonable(cmd.joint_velocity), "meta": jsonable(cmd.meta)}
 
 
-class JsonlLog:
-    """JSON-lines log streamed to a temporary file in the target's folder and renamed
-    onto the target by :meth:`close` (fsync first), so the log is absent or complete."""
+class RunLog(Protocol):
+    """Where the loop's records go (:class:`srlplan.compose.JsonlLog` writes JSON lines):
+    ``write`` takes one record (numpy values allowed), ``close(keep)`` ends the log;
+    ``path`` is named in the run summary."""
 
-    def __init__(self, path: str | Path):
-        self.path = Path(path)
-        # Checked before the run starts: a log that cannot be written is a user error
-        # (exit 2), not a failure of the rename after the whole run.
-        if self.path.is_dir():
-            raise SrlplanInputError("<cli>", "--log", f"{self.path} is a directory")
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp",
-                                             dir=self.path.parent)
-        except OSError as exc:
-            raise SrlplanInputError("<cli>", "--log", f"cannot write {self.path}: "
-                                    f"{exc.strerror or exc}") from None
-        self._fh = os.fdopen(fd, "w", encoding="utf-8")
+    path: Path
 
-    def write(self, record: dict) -> None:
-        self._fh.write(json.dumps(record, allow_nan=False, separators=(",", ":")))
-        self._fh.write("\n")
-
-    def close(self, keep: bool = True) -> None:
-        if self._fh.closed:
-            return
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
-        self._fh.close()
-        if keep:
-            os.replace(self._tmp, self.path)
-        else:
-            Path(self._tmp).unlink(missing_ok=True)
+    def write(self, record: dict) -> None: ...
+    def close(self, keep: bool = True) -> None: ...
 
 
 # ----------------------------------------------------------------------------- summary
@@ -175,22 +150,25 @@ class Runtime:
     Args:
         arm: the arm as built.
         controller: a ``QPController`` (``reset(state)``, ``step(state, cmd)``).
-        hardware: a configured-or-not ``HardwareBackend`` (``configure`` is called here).
-        interface: an ``InterfaceBackend``.
+        hardware: an unconfigured ``HardwareBackend``; the loop drives its lifecycle
+            (``self.hardware`` is the managed part, ``self.hardware.part`` the backend).
+        interface: an unconfigured ``InterfaceBackend`` (``self.interface``, managed).
         safety: the safety filter (limits consistent with the controller's).
         dt: control period [s].
         duration: stop after this much loop time [s]; ``None``: until SIGINT or the
             interface ends (an interface ends by raising ``StopIteration`` from ``read``).
         realtime: sleep to each deadline; else run as fast as the computer allows.
-        log: JSON-lines log path or ``None``.
+        log: where the header, tick and summary records go (:class:`RunLog`), or
+            ``None``; the loop closes it after the summary record.
         interface_options: passed to ``interface.configure``.
         header: extra fields of the log's header record.
-        on_tick: called with (record, hardware) after every tick (experiments).
+        on_tick: called with (record, hardware backend) after every tick (experiments).
     """
 
-    def __init__(self, arm: ArmModel, controller, hardware, interface, safety: SafetyFilter, *,
+    def __init__(self, arm: ArmModel, controller, hardware: HardwareBackend,
+                 interface: InterfaceBackend, safety: SafetyFilter, *,
                  dt: float, duration: float | None = 10.0, realtime: bool = True,
-                 log: str | Path | None = None, interface_options: dict | None = None,
+                 log: RunLog | None = None, interface_options: dict | None = None,
                  header: dict | None = None,
                  on_tick: Callable[[dict, Any], None] | None = None):
         if not dt > 0:
@@ -198,10 +176,11 @@ class Runtime:
         if duration is not None and not (duration >= 0 and math.isfinite(duration)):
             raise SrlplanInputError("<cli>", "duration", f"expected a finite duration >= 0 s "
                                     f"(0: until Ctrl-C), got {duration}")
-        self.arm, self.controller, self.hardware, self.interface = arm, controller, hardware, interface
+        self.arm, self.controller = arm, controller
+        self.hardware, self.interface = ManagedHardware(hardware), ManagedInterface(interface)
         self.safety = safety
         self.dt, self.duration, self.realtime = float(dt), duration, bool(realtime)
-        self.log_path = None if log is None else Path(log)
+        self.log = log
         self.interface_options = dict(interface_options or {})
         self.header = dict(header or {})
         self.on_tick = on_tick
@@ -215,10 +194,13 @@ class Runtime:
     def _on_sigint(self, signum, frame) -> None:  # noqa: ARG002
         self.request_stop("sigint")
 
+    def _fault(self, what: str) -> HardwareFault:
+        return HardwareFault(f"{self.hardware.part.name}: {what}")
+
     def run(self) -> RunSummary:
-        """Run the loop; always leaves the arm holding and the log closed."""
-        summary = RunSummary(log=str(self.log_path) if self.log_path else None)
-        log = JsonlLog(self.log_path) if self.log_path else None
+        """Run the loop; always leaves the arm holding, the parts cleaned up, the log closed."""
+        hw, iface, log = self.hardware, self.interface, self.log
+        summary = RunSummary(log=str(log.path) if log else None)
         main_thread = threading.current_thread() is threading.main_thread()
         old_handler = signal.signal(signal.SIGINT, self._on_sigint) if main_thread else None
         solve_times: list[float] = []
@@ -230,50 +212,45 @@ class Runtime:
         tol_deg = keep.tolerance_deg if keep is not None and keep.enabled else None
         summary.orientation_tolerance_deg = tol_deg
         tol_rad = None if tol_deg is None else math.radians(tol_deg)
-        hw_active = iface_active = filter_ready = False
+        filter_ready = False
         wall0 = time.perf_counter()
         try:
-            self.hardware.configure(self.arm)
-            state = self.hardware.activate()
-            hw_active = True
+            hw.configure(self.arm)
+            state = hw.activate()
             if state.fault or not np.all(np.isfinite(np.asarray(state.theta, float))):
                 # Nothing safe to start from: the backend's fault path holds or stops the arm.
-                raise HardwareFault(f"{self.hardware.name}: fault {state.fault}" if state.fault
-                                    else f"{self.hardware.name}: non-finite joint state "
-                                         "at activation")
+                raise self._fault(f"fault {state.fault}" if state.fault
+                                  else "non-finite joint state at activation")
             self.safety.reset(state)
             filter_ready = True
             self.controller.reset(state)
-            self.interface.configure(self.arm, self.interface_options)
-            self.interface.activate(state)
-            iface_active = True
+            iface.configure(self.arm, self.interface_options)
+            iface.activate(state)
             if log:
-                log.write(jsonable({"type": "header", "srlplan_log": 1, "dt": self.dt,
-                                    "modules": list(self.arm.modules),
-                                    "placement": self.arm.placement,
-                                    "n_motors": self.arm.n_motors, "realtime": self.realtime,
-                                    "started_utc": datetime.now(timezone.utc).isoformat(),
-                                    **self.header}))
+                log.write({"type": "header", "srlplan_log": 1, "dt": self.dt,
+                           "modules": list(self.arm.modules), "placement": self.arm.placement,
+                           "n_motors": self.arm.n_motors, "realtime": self.realtime,
+                           "started_utc": datetime.now(timezone.utc).isoformat(), **self.header})
             n_ticks = None if self.duration is None else int(round(self.duration / self.dt))
             k = 0
             deadline = time.perf_counter()
             while self._stop_reason is None and (n_ticks is None or k < n_ticks):
                 t_start = time.perf_counter()
                 if state.fault:
-                    raise HardwareFault(f"{self.hardware.name}: fault {state.fault}")
+                    raise self._fault(f"fault {state.fault}")
                 t = k * self.dt
                 tick_events: list[dict] = []
                 try:
-                    icmd = self.interface.read(t, state)
+                    icmd = iface.read(t, state)
                 except StopIteration:
                     self.request_stop("interface")
                     break
                 raw, info, ok = self._solve(state, icmd, tick_events)
                 sent, sev = self.safety.filter(raw, ok)
                 tick_events += [e.as_dict() for e in sev]
-                self.hardware.write(sent)
+                hw.write(sent)
                 measured = state
-                state = self.hardware.read()
+                state = hw.read()
                 tick_time = time.perf_counter() - t_start
                 overrun = tick_time > self.dt
                 if self.realtime:
@@ -314,18 +291,18 @@ class Runtime:
                     "safety": tick_events, "tick_time_s": tick_time, "overrun": overrun,
                 }
                 if log:
-                    log.write(jsonable(record))
+                    log.write(record)
                 if self.on_tick is not None:
-                    self.on_tick(record, self.hardware)
+                    self.on_tick(record, hw.part)
                 k += 1
             if state.fault:   # latched on the last tick's read: still a fault, not a clean end
-                raise HardwareFault(f"{self.hardware.name}: fault {state.fault}")
+                raise self._fault(f"fault {state.fault}")
             summary.stopped_by = self._stop_reason or ("duration" if n_ticks is not None else "end")
         except (HardwareFault, OSError) as exc:
             summary.stopped_by, summary.error = "fault", f"{type(exc).__name__}: {exc}"
-            with contextlib.suppress(Exception):  # noqa: BLE001 - on_error must not mask the fault
-                self.hardware.on_error()
-            hw_active = False
+            if hw.state != "unconfigured":
+                with contextlib.suppress(Exception):  # noqa: BLE001 - on_error must not mask the fault
+                    hw.on_error()
         except BaseException as exc:  # a bug in a plugin: the arm still holds, then re-raise
             summary.stopped_by, summary.error = "error", f"{type(exc).__name__}: {exc}"
             raise
@@ -333,39 +310,38 @@ class Runtime:
             summary.ticks = len(tick_times)
             summary.sim_time_s = summary.ticks * self.dt
             try:
-                self._shut_down(iface_active, hw_active, filter_ready)
+                self._shut_down(filter_ready)
             finally:
                 if old_handler is not None:
                     signal.signal(signal.SIGINT, old_handler)
-                self._finish(summary, log, wall0, solve_times, tick_times, max_err, events)
+                self._finish(summary, wall0, solve_times, tick_times, max_err, events)
         return summary
 
-    def _shut_down(self, iface_active: bool, hw_active: bool, filter_ready: bool) -> None:
-        """The stop sequence; the hardware is held, powered down and released even when
+    def _shut_down(self, filter_ready: bool) -> None:
+        """The stop sequence; the hardware is held, powered down and cleaned up even when
         the interface's ``deactivate`` or the hold itself raises."""
+        hw = self.hardware
         try:
-            if iface_active:
+            if self.interface.state == "active":
                 self.interface.deactivate()
         finally:
             try:
-                if hw_active:
+                if hw.state == "active":
                     # Hold where the last safe command put the arm, then power down holding
                     # (no safe command yet, e.g. a non-finite first state: the backend's
                     # deactivate holds the measured position).
                     try:
                         if filter_ready:
-                            self.hardware.write(self.safety.hold())
-                            self.hardware.read()
+                            hw.write(self.safety.hold())
+                            hw.read()
                     finally:
-                        self.hardware.deactivate()
+                        hw.deactivate()
             finally:
-                close = getattr(self.hardware, "close", None)  # optional: release the link
-                if callable(close):
-                    close()
+                if hw.state in ("inactive", "error"):
+                    hw.cleanup()          # release the link
 
-    def _finish(self, summary: RunSummary, log: JsonlLog | None, wall0: float,
-                solve_times: list[float], tick_times: list[float],
-                max_err: dict[str, float], events: Counter) -> None:
+    def _finish(self, summary: RunSummary, wall0: float, solve_times: list[float],
+                tick_times: list[float], max_err: dict[str, float], events: Counter) -> None:
         """Fill in the summary's statistics; write it as the log's last record, close the log."""
         summary.wall_time_s = time.perf_counter() - wall0
         finite = [s for s in solve_times if math.isfinite(s)]
@@ -376,9 +352,9 @@ class Runtime:
             summary.tick_time_median_s = float(np.median(tick_times))
         summary.max_task_error = max_err
         summary.safety_events = dict(events)
-        if log:
-            log.write({"type": "summary", **summary.as_dict()})
-            log.close(keep=True)
+        if self.log:
+            self.log.write({"type": "summary", **summary.as_dict()})
+            self.log.close(keep=True)
 
     def _solve(self, state: JointState, icmd: InterfaceCommand, tick_events: list[dict]):
         """Run the controller; an exception or a status other than ok is a solver failure
@@ -398,94 +374,3 @@ def _command_record(cmd: JointCommand | None) -> dict | None:
         return None
     return {"theta_d": jsonable(np.asarray(cmd.theta_d, float)),
             "dtheta_d": jsonable(np.asarray(cmd.dtheta_d, float))}
-
-
-# ------------------------------------------------------------------------- from a plan
-def parse_options(pairs: list[str], source: str = "<cli>", field: str = "--hw-opt") -> dict:
-    """``key=value`` strings -> a nested dict; values parsed as YAML scalars/flow
-    collections (``servo.latency=0.02``, ``mount_pose=[[1,0,0,0],...]``)."""
-    import yaml
-
-    out: dict = {}
-    for item in pairs:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise SrlplanInputError(source, field, f"expected key=value, got {item!r}")
-        try:
-            parsed = yaml.safe_load(value) if value.strip() else ""
-        except yaml.YAMLError as exc:
-            raise SrlplanInputError(source, f"{field} {key}", f"cannot parse value: {exc}") from None
-        node = out
-        parts = key.strip().split(".")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-            if not isinstance(node, dict):
-                raise SrlplanInputError(source, f"{field} {key}", "conflicts with another option")
-        node[parts[-1]] = parsed
-    return out
-
-
-def build_hardware(name: str, options: dict, *, dt: float, realtime: bool,
-                   mount_pose: Any = None, port: str | None = None):
-    """Instantiate a hardware plugin. A simulated backend (``simulated = True``) gets the
-    loop's dt, a lockstep or wall clock and the plan's mount pose unless set by the user;
-    ``port`` becomes the ``port`` option."""
-    from srlplan.plugins import load
-
-    cls = load("hardware", name, field="--hardware")
-    opts = dict(options)
-    if port is not None:
-        opts.setdefault("port", port)
-    if getattr(cls, "simulated", False):
-        opts.setdefault("dt", dt)
-        opts.setdefault("clock", "wall" if realtime else "lockstep")
-        if mount_pose is not None:
-            opts.setdefault("mount_pose", np.asarray(mount_pose, float).tolist())
-    try:
-        return cls(**opts)
-    except TypeError as exc:
-        raise SrlplanInputError("<cli>", "--hw-opt", f"hardware {name!r}: {exc}") from None
-
-
-def build_interface(name: str):
-    """Instantiate an interface plugin by name."""
-    from srlplan.plugins import load
-
-    return load("interfaces", name, field="--interface")()
-
-
-def run_plan(plan_path: str | Path, *, hardware: str = "sim", interface: str | None = None,
-             duration: float | None = 10.0, log: str | Path | None = None,
-             hw_options: dict | None = None, interface_options: dict | None = None,
-             realtime: bool = True, port: str | None = None,
-             on_tick: Callable[[dict, Any], None] | None = None) -> RunSummary:
-    """Run a plan file's controller on a hardware backend (``srlplan run``).
-
-    The interface defaults to the plan's autonomy level
-    (:func:`srlplan.backends.interfaces.default_interface`);
-    the autonomous interface receives the plan's path so it can take its circle or
-    waypoints from the plan's regions and trajectory.
-    """
-    from srlplan.backends.interfaces import default_interface
-    from srlplan.control.qp import QPController
-    from srlplan.planner import load_plan
-
-    plan = load_plan(plan_path)
-    config = plan.controller
-    arm = ArmModel(placement=plan.chosen.placement, modules=list(plan.chosen.modules))
-    if config.arm.modules != arm.modules:
-        raise SrlplanInputError(str(plan_path), "controller.arm.modules",
-                                "differs from chosen.modules")
-    iname = interface or default_interface(plan.chosen.autonomy)
-    iopts = dict(interface_options or {})
-    iface = build_interface(iname)
-    if getattr(iface, "uses_plan", False):
-        iopts.setdefault("plan", str(plan_path))
-    dt = float(config.solver.dt)
-    hw = build_hardware(hardware, hw_options or {}, dt=dt, realtime=realtime,
-                        mount_pose=plan.chosen.mount_pose, port=port)
-    runtime = Runtime(arm, QPController(config), hw, iface, SafetyFilter.from_config(config),
-                      dt=dt, duration=duration, realtime=realtime, log=log,
-                      interface_options=iopts, on_tick=on_tick,
-                      header={"plan": str(plan_path), "hardware": hardware, "interface": iname})
-    return runtime.run()

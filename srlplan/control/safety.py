@@ -28,9 +28,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from srlplan.backends.base import JointCommand, JointState, motor_limits
+from srlplan.backends.base import JointCommand, JointState
 from srlplan.modules.legs import hinge_constraints
-from srlplan.modules.types import ModuleSpec
+from srlplan.modules.types import ModuleSpec, motor_limits
 
 #: Fractions of the step from the last safe command tried when a hinge limit binds.
 _HINGE_FRACTIONS = np.linspace(1.0, 0.0, 33)

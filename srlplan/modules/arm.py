@@ -1,14 +1,16 @@
 """The arm as built: a placement and a serial stack of module types.
 
 Paper, Methods "SRL Workspace Calculation": T_arm = prod_{i=1..n} T_i(theta).
-Module kinds resolve through the ``srlplan.modules`` plugin group, so third
-parties can add module types.
+Plain data: the module kinds are names; :meth:`ArmModel.specs` resolves them with
+:func:`srlplan.modules.resolve.resolve_modules` (the ``srlplan.modules`` plugin
+group, so third parties can add module types).
 """
 
 from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from srlplan.modules.resolve import resolve_modules
 from srlplan.modules.types import ModuleSpec
 
 
@@ -30,6 +32,4 @@ class ArmModel(BaseModel):
 
     def specs(self) -> list[ModuleSpec]:
         """Resolve module kinds to specs (built-in or plugin)."""
-        from srlplan.modules.resolve import resolve_modules
-
         return resolve_modules(self.modules)

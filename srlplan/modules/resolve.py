@@ -11,8 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from srlplan.errors import SrlplanInputError
-from srlplan.modules.types import ModuleSpec
-from srlplan.plugins import load_module_spec
+from srlplan.modules.types import ModuleSpec, load_module_spec
 
 
 def resolve_modules(modules: Sequence[str | ModuleSpec], *, source: str = "<cli>",

@@ -25,9 +25,13 @@ Figures and their sources:
 from __future__ import annotations
 
 import math
-from typing import Literal
+from collections.abc import Sequence
+from typing import Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+
+from srlplan import plugins
 
 ModuleKind = Literal["strong", "lightweight"]
 
@@ -91,3 +95,41 @@ LIGHTWEIGHT = ModuleSpec(kind="lightweight", mass=0.150, motor_stall_torque=0.52
                          motor_mass=0.018, motor_max_speed=6.0)
 
 BUILTIN_MODULES: dict[str, ModuleSpec] = {"strong": STRONG, "lightweight": LIGHTWEIGHT}
+
+
+# ------------------------------------------------------------------ the ``srlplan.modules`` plugin kind
+def check_module_plugin(obj: Any) -> str | None:
+    """Why ``obj`` is not a module plugin (a ``ModuleSpec`` or a callable ``() -> ModuleSpec``);
+    ``None`` when it is. A factory's result is checked when it is called (:func:`load_module_spec`)."""
+    if isinstance(obj, ModuleSpec):
+        return None
+    return plugins.check_callable_no_required(obj, "a ModuleSpec or a callable () -> ModuleSpec")
+
+
+def load_module_spec(kind: str, *, source: str = "<cli>", field: str = "modules") -> ModuleSpec:
+    """Resolve a module kind name to a ``ModuleSpec`` through the ``srlplan.modules`` group.
+
+    Raises:
+        SrlplanInputError: unknown or broken plugin, a factory that fails with a
+            TypeError/ValueError (e.g. an invalid ``ModuleSpec``), or a result that is
+            not a ``ModuleSpec`` (the same rules as :func:`srlplan.body.load.make_body`).
+    """
+    obj = plugins.load("modules", kind, check_module_plugin, source=source, field=field)
+    if isinstance(obj, ModuleSpec):
+        return obj
+    return plugins.call_factory("modules", kind, obj, {}, ModuleSpec, "failed", source, field)
+
+
+def motor_limits(specs: Sequence[ModuleSpec]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-motor limits of a module stack from its module types: (theta_min, theta_max,
+    motor_max_speed), each (3n,) module-major [rad, rad, rad/s] (Methods: the 5-85 deg
+    motor box; Fig. S1: the servo's no-load speed).
+
+    The one place these arrays are built: the QP bounds and the safety filter
+    (``joint_limit_arrays``, with the margin and velocity scale), the device emulator,
+    the serial backend's check of the device configuration and the sim's hard stops.
+    """
+    lo = np.repeat([s.theta_min for s in specs], 3).astype(float)
+    hi = np.repeat([s.theta_max for s in specs], 3).astype(float)
+    v = np.repeat([s.motor_max_speed for s in specs], 3).astype(float)
+    return lo, hi, v

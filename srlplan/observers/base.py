@@ -29,6 +29,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from srlplan import plugins
 from srlplan.geometry import quat_matrix
 
 #: Reading statuses; every one but ``ok`` holds the arm.
@@ -80,6 +81,13 @@ class MountObserver(Protocol):
     def activate(self) -> None: ...
     def read(self, now: float) -> MountReading: ...
     def deactivate(self) -> None: ...
+
+
+def check_observer_plugin(obj: Any) -> str | None:
+    """Why ``obj`` is not an observer plugin: a class with ``name: str`` and every method
+    of :class:`MountObserver` callable with the protocol's arity; ``None`` when it is one."""
+    return plugins.check_class_implements(
+        obj, MountObserver, {"name": (lambda v: isinstance(v, str), "name: str")})
 
 
 def mount_matrix(reading: MountReading, mount_pose: np.ndarray | None) -> np.ndarray:

@@ -12,7 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from srlplan import plugins
-from srlplan.backends.base import JointCommand
+from srlplan.backends.base import JointCommand, check_hardware_plugin
+from srlplan.control.lifecycle import ManagedHardware
 from srlplan.errors import HardwareFault, SrlplanInputError
 from srlplan.modules.arm import ArmModel
 from srlplan_dynamixel import DynamixelU2D2, EmulatedBus, EmulatedPortHandler
@@ -74,7 +75,7 @@ def test_configure_sets_position_mode_and_servo_side_limits(rig):
     assert s.get(ct.MAX_POSITION_LIMIT) == round(2048 + HI * 4096 / (2 * math.pi))
     inv = bus.servos[23]  # reversed motor: limits swap
     assert inv.get(ct.MIN_POSITION_LIMIT) == round(3000 - HI * 4096 / (2 * math.pi))
-    assert hw.state_name == "inactive"
+    assert hw._port.is_open and all(s.get(ct.TORQUE_ENABLE) == 0 for s in bus.servos.values())
 
 
 def test_activate_holds_measured_pose_then_tracks(rig):
@@ -147,13 +148,15 @@ def test_unplugged_bus_faults_after_the_tolerance(rig):
 def test_failed_torque_off_still_closes_the_port():
     bus = EmulatedBus([1, 2, 3])
     port = EmulatedPortHandler(bus)
-    hw = DynamixelU2D2(port_handler=port, torque_off_on_deactivate=True)
-    hw.configure(ArmModel(placement="x", modules=["strong"]))
+    hw = ManagedHardware(DynamixelU2D2(port_handler=port, torque_off_on_deactivate=True))
+    hw.configure(ArmModel(placement="x", modules=["strong"]))   # as srlplan's runtime drives it
     hw.activate()
     bus.unplugged = True
     with pytest.raises(HardwareFault):
         hw.deactivate()
-    assert not port.is_open and hw.state_name == "unconfigured"
+    assert hw.state == "error"
+    hw.cleanup()                     # the runtime's stop sequence releases the bus after it
+    assert not port.is_open and hw.state == "unconfigured"
 
 
 def test_corrupted_status_packet_is_tolerated(rig):
@@ -174,7 +177,7 @@ def test_hardware_alert_bit_is_a_fault(rig):
 
 def test_emulated_port_and_registry():
     cls = plugins.load("hardware", "dynamixel-u2d2")
-    assert cls is DynamixelU2D2 and plugins.check("hardware", cls) is None
+    assert cls is DynamixelU2D2 and check_hardware_plugin(cls) is None
     hw = cls(port="emulated")
     hw.configure(ArmModel(placement="back", modules=["strong", "strong"]))
     np.testing.assert_allclose(hw.activate().theta, LO, atol=2 * math.pi / 4096)

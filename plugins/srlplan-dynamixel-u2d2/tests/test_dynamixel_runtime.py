@@ -11,7 +11,8 @@ import numpy as np
 from srlplan.backends.interfaces.keyboard import KeyboardInterface
 from srlplan.control.config import default_controller_config
 from srlplan.control.qp import QPController
-from srlplan.control.runtime import Runtime, build_hardware
+from srlplan.compose import JsonlLog, build_hardware
+from srlplan.control.runtime import Runtime
 from srlplan.control.safety import SafetyFilter
 from srlplan.modules.arm import ArmModel
 from srlplan_dynamixel import DynamixelU2D2
@@ -30,7 +31,7 @@ def test_runtime_drives_the_emulated_servos_within_limits(tmp_path):
         os.write(wr, b"r")  # +z
         summary = Runtime(ARM, QPController(cfg), hw, KeyboardInterface(fd=rd),
                           SafetyFilter.from_config(cfg), dt=dt, duration=0.5, realtime=True,
-                          log=tmp_path / "run.jsonl",
+                          log=JsonlLog(tmp_path / "run.jsonl"),
                           interface_options={"key_timeout_s": 1.0, "linear_speed": 0.05}).run()
     finally:
         os.close(rd)

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from srlplan import plugins
 from srlplan.body import BodySpec, body_mesh, hand_positions, in_visual_field, load_body
+from srlplan.body.load import check_body_plugin
 from srlplan.errors import SrlplanInputError
 from srlplan_parametric_body import parametric_body
 
@@ -19,7 +20,8 @@ def _dims(body: BodySpec) -> dict:
 
 def test_registered_and_checked_as_a_body_plugin():
     assert plugins.load("bodies", "parametric") is parametric_body
-    rec = next(r for r in plugins.discover(kinds=("bodies",)) if r.name == "parametric")
+    rec = next(r for r in plugins.discover(kinds=("bodies",), checks={"bodies": check_body_plugin})
+               if r.name == "parametric")
     assert rec.status == "ok" and rec.package == "srlplan-parametric-body"
 
 

@@ -5,7 +5,8 @@ Arduino Due, which runs the cascaded joint PID over the Dynamixel servos, and
 brings back the joint state and the joystick angles the Due relays from its
 ESP32. Protocol: :mod:`srlplan.backends.protocol`, docs/protocol.md.
 
-Lifecycle (ros2_control manner, :mod:`srlplan.backends.base`):
+Transitions (ros2_control manner, :mod:`srlplan.backends.base`; the runtime keeps
+the lifecycle state):
 
 * ``configure(arm)``: open the port, HELLO handshake, check the device's
   protocol version, motor count and limits against the plan's modules; a
@@ -27,7 +28,7 @@ Lifecycle (ros2_control manner, :mod:`srlplan.backends.base`):
   absent is a user error. ``imu_sample()`` is the newest MOUNT_IMU with its
   time on the JOINT_STATE clock (``JointState.t``).
 * ``deactivate()``: ENABLE off (the device holds, then powers down);
-  ``on_error()``: PROTECTIVE_STOP; ``close()``: close the port.
+  ``on_error()``: PROTECTIVE_STOP; ``cleanup()``: close the port.
 
 Every report is also kept in ``events`` (monotonic time, code, detail) and
 logged on the ``srlplan.serial`` logger.
@@ -46,9 +47,10 @@ import serial
 from pydantic import BaseModel, ConfigDict, Field
 
 from srlplan.backends import protocol as P
-from srlplan.backends.base import JointCommand, JointState, motor_limits, validate_options
+from srlplan.backends.base import JointCommand, JointState, validate_options
 from srlplan.errors import HardwareFault, SrlplanInputError
 from srlplan.modules.arm import ArmModel
+from srlplan.modules.types import motor_limits
 
 log = logging.getLogger("srlplan.serial")
 
@@ -86,13 +88,16 @@ class RobogamiSerial:
     """HardwareBackend for the Robogami Third Arm's Arduino Due over pyserial."""
 
     name = "robogami-serial"
+    capabilities: frozenset[str] = frozenset()
     MAX_EVENTS = 1000
 
     def __init__(self, **options):
         self.options = validate_options(RobogamiSerialOptions, options, "<hw-opt>",
                                         unknown="unknown option (not a robogami-serial option)",
                                         missing="required option is missing (give --port)")
-        self.state_name = "unconfigured"
+        self._configured = False     # handshake done, device configuration checked
+        self._enabled = False        # ENABLE 1 sent and not taken back: commands stream
+        self._stopped = False        # PROTECTIVE_STOP sent by on_error
         self.fault: str | None = None
         self.config: P.Config | None = None
         self.events: deque[SerialEvent] = deque(maxlen=self.MAX_EVENTS)
@@ -130,7 +135,7 @@ class RobogamiSerial:
         except BaseException:
             self.close()     # a failed configure leaves the port free for the next attempt
             raise
-        self.state_name = "inactive"
+        self._configured = True
 
     def _handshake(self, arm: ArmModel) -> None:
         o = self.options
@@ -195,7 +200,7 @@ class RobogamiSerial:
                 UNKNOWN_TYPE), or its IMU is absent.
             HardwareFault: no MOUNT_IMU within the handshake timeout.
         """
-        if self.state_name == "unconfigured":
+        if not self._configured:
             raise HardwareFault("robogami-serial: subscribe_imu() before configure()")
         port = self.options.port
         self._imu, self._imu_refused = None, False
@@ -224,8 +229,8 @@ class RobogamiSerial:
 
     def activate(self) -> JointState:
         """ENABLE: the device takes the measured state as its target, then applies torque."""
-        self._require("inactive", "activate")
         self.fault = None
+        self._stopped = False
         self._errors.clear()
         self._flush_input()      # states queued while inactive are old
         self._send(P.Enable(1))
@@ -233,7 +238,7 @@ class RobogamiSerial:
                    and self._state.flags & P.StatusFlags.ENABLED
                    and not self._state.flags & P.StatusFlags.STOPPED, "ENABLED in JOINT_STATE")
         state = self._joint_state()
-        self.state_name = "active"
+        self._enabled = True
         # The first command is the device's own ENABLE target: the measured state clamped
         # into its limits. Unclamped, a joint resting just outside the range (encoder offset,
         # a hard stop) made the device reject the command and latch OUT_OF_RANGE.
@@ -244,10 +249,8 @@ class RobogamiSerial:
 
     def read(self) -> JointState:
         """Drain the port; the newest state, with ``fault`` set once the backend is faulted."""
-        if self.state_name == "unconfigured":
-            raise HardwareFault("robogami-serial: read() before configure()")
         now = time.monotonic()
-        if self.state_name == "inactive" and now - self._beat_t >= 0.1:
+        if not self._enabled and now - self._beat_t >= 0.1:
             self._send(P.Heartbeat(int(now * 1e6)))   # not streaming commands: say we are here
             self._beat_t = now
         fresh_before = self._state_rx_t
@@ -261,7 +264,7 @@ class RobogamiSerial:
         if self.fault is None and now - self._state_rx_t > self.options.state_timeout \
                 and self._dry_reads >= 2:
             self._latch("STATE_STALE", f"no fresh JOINT_STATE for {1e3 * (now - self._state_rx_t):.0f} ms")
-        if self.fault is None and self.state_name == "active" and self._state is not None:
+        if self.fault is None and self._enabled and self._state is not None:
             fl = self._state.flags
             if fl & P.StatusFlags.STOPPED:
                 self._latch("PROTECTIVE_STOP", "the device reports a protective stop")
@@ -271,12 +274,7 @@ class RobogamiSerial:
 
     def write(self, command: JointCommand) -> None:
         """Send (theta_d, dtheta_d); once faulted, a PROTECTIVE_STOP (every 20 ms) instead."""
-        if self.state_name != "active":
-            if self.state_name == "error":
-                self._send_stop(time.monotonic())
-                return
-            raise HardwareFault(f"robogami-serial: write() while {self.state_name}")
-        if self.fault is not None:
+        if self._stopped or not self._enabled or self.fault is not None:
             self._send_stop(time.monotonic())
             return
         th = np.asarray(command.theta_d, dtype=float).reshape(-1)
@@ -298,23 +296,26 @@ class RobogamiSerial:
 
     def deactivate(self) -> None:
         """ENABLE off: the device holds the measured position, then powers the servos down."""
-        if self._ser is not None and self.state_name in ("active", "error"):
+        if self._ser is not None and (self._enabled or self._stopped):
             self._send(P.Enable(0))
-        if self.state_name != "unconfigured":
-            self.state_name = "inactive"
+        self._enabled = False
 
     def on_error(self) -> None:
         """After a fault: PROTECTIVE_STOP (hold, latched on the device until the next ENABLE)."""
         self._send_stop(time.monotonic(), force=True)
-        self.state_name = "error"
+        self._enabled, self._stopped = False, True
+
+    def cleanup(self) -> None:
+        """Release the link: close the port."""
+        self.close()
 
     def close(self) -> None:
-        """Close the port (state: unconfigured)."""
+        """Close the port (also after a failed configure)."""
         if self._ser is not None:
             with contextlib.suppress(serial.SerialException, OSError):
                 self._ser.close()
         self._ser = None
-        self.state_name = "unconfigured"
+        self._configured = self._enabled = False
 
     def __del__(self):
         with contextlib.suppress(Exception):  # noqa: BLE001 - interpreter shutdown
@@ -330,11 +331,6 @@ class RobogamiSerial:
                 "ack_latency_p99_s": float(np.percentile(lat, 99)) if lat.size else None,
                 "bytes_discarded": self.decoder.stats.bytes_discarded,
                 "reports": dict(self.report_counts), "fault": self.fault}
-
-    def _require(self, state: str, what: str) -> None:
-        if self.state_name != state:
-            raise HardwareFault(f"robogami-serial: {what}() needs state {state!r}, "
-                                f"is {self.state_name!r}")
 
     def _wait(self, cond, what: str) -> None:
         deadline = time.monotonic() + self.options.handshake_timeout
@@ -457,7 +453,7 @@ class RobogamiSerial:
         while self._errors and now - self._errors[0] > self.options.error_window:
             self._errors.popleft()
         if len(self._errors) > self.options.max_comm_errors and self.fault is None \
-                and self.state_name != "unconfigured":
+                and self._configured:
             self._latch("COMM_ERRORS", f"{len(self._errors)} communication errors in "
                                        f"{self.options.error_window} s (last: {code})")
 
@@ -465,7 +461,7 @@ class RobogamiSerial:
         if self.fault is None:
             self.fault = code
             self._report(code, detail + " -> fault")
-            if code != "LINK_LOST" and self.state_name == "active":
+            if code != "LINK_LOST" and self._enabled:
                 self._send_stop(time.monotonic(), force=True)
         else:
             self._report(code, detail)

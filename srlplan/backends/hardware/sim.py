@@ -38,10 +38,10 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from srlplan.backends.base import JointCommand, JointState, motor_limits, validate_options
+from srlplan.backends.base import JointCommand, JointState, validate_options
 from srlplan.errors import HardwareFault, SrlplanInputError
 from srlplan.modules.arm import ArmModel
-from srlplan.modules.types import ModuleSpec
+from srlplan.modules.types import ModuleSpec, motor_limits
 
 FloatOrList = float | list[float]
 
@@ -369,31 +369,33 @@ class SimOptions(BaseModel):
 class SimArm:
     """Simulated arm on a simulated wearer; implements ``HardwareBackend``.
 
-    Lifecycle: ``configure`` (inactive: state readable) -> ``activate`` (the
-    command is set to the measured state) -> ``read``/``write`` each tick ->
-    ``deactivate`` (holds). ``read`` advances the simulation by ``dt``
-    (``clock: lockstep``) or by the elapsed wall time (``clock: wall``).
+    Transitions (the runtime keeps the lifecycle state, :mod:`srlplan.control.lifecycle`):
+    ``configure`` builds the servo model and the wearer (state readable) ->
+    ``activate`` (the command is set to the measured state) -> ``read``/``write``
+    each tick -> ``deactivate`` (holds). ``read`` advances the simulation by ``dt``
+    (``clock: lockstep``) or by the elapsed wall time (``clock: wall``) while the
+    servos are powered.
     """
 
     name = "sim"
-    #: A simulated backend: the runtime supplies ``dt``, ``clock`` (lockstep unless
+    #: simulated: the composition root supplies ``dt``, ``clock`` (lockstep unless
     #: --realtime) and ``mount_pose`` (from the plan) unless the user set them.
-    simulated = True
+    capabilities = frozenset({"simulated"})
 
     def __init__(self, **options):
         self.options = validate_options(SimOptions, options, "<hw-opt>",
                                         unknown="unknown option (not part of the sim options)")
-        self.state_name = "unconfigured"
         self.arm: ArmModel | None = None
         self.servo: JointServoModel | None = None
         self.wearer: Wearer | None = None
         self._command: JointCommand | None = None
+        self._powered = False
         self._wall_last: float | None = None
         self.faulted: str | None = None
 
-    # -- lifecycle -------------------------------------------------------------------------
+    # -- transitions -----------------------------------------------------------------------
     def configure(self, arm: ArmModel) -> None:
-        """Build the servo model and the wearer for ``arm``; state becomes *inactive*."""
+        """Build the servo model and the wearer for ``arm`` (state readable, not powered)."""
         o = self.options
         specs = arm.specs()
         servo = ServoParams.for_modules(specs, **o.servo.model_dump(exclude_unset=True))
@@ -411,8 +413,8 @@ class SimArm:
         self._gravity = gravity_function(specs, o.payload_kg) if o.gravity else None
         self.arm = arm
         self._command = None
+        self._powered = False
         self.faulted = None
-        self.state_name = "inactive"
 
     def _mount_pose(self, arm: ArmModel) -> np.ndarray:
         o = self.options
@@ -432,24 +434,20 @@ class SimArm:
 
     def activate(self) -> JointState:
         """Power on: the command is set to the measured state so nothing jumps."""
-        self._require("inactive", "activate")
         state = self._state()
         self._command = JointCommand(theta_d=state.theta.copy(), dtheta_d=np.zeros_like(state.theta))
         self._wall_last = None
-        self.state_name = "active"
+        self._powered = True
         return state
 
     def read(self) -> JointState:
-        """Advance the simulation (lockstep ``dt`` or wall time) and return the measured state."""
-        if self.state_name not in ("inactive", "active"):
-            raise HardwareFault(f"sim: read() while {self.state_name}")
-        if self.state_name == "active":
+        """Advance the simulation (lockstep ``dt`` or wall time) while powered; the measured state."""
+        if self._powered:
             self._advance()
         return self._state()
 
     def write(self, command: JointCommand) -> None:
         """Set the command the joint PID tracks from the next ``read`` on."""
-        self._require("active", "write")
         th = np.asarray(command.theta_d, float)
         dth = np.asarray(command.dtheta_d, float)
         if th.shape != (self.servo.n,) or dth.shape != (self.servo.n,):
@@ -460,21 +458,20 @@ class SimArm:
 
     def deactivate(self) -> None:
         """Hold: the servos keep the last measured position with zero velocity."""
-        if self.state_name == "active":
+        if self._powered:
             self._hold()
-        self.state_name = "inactive"
+        self._powered = False
 
     def on_error(self) -> None:
-        """After a fault: hold the measured position and refuse further writes."""
+        """After a fault: hold the measured position."""
         if self.servo is not None:
             self._hold()
-        self.state_name = "error"
+        self._powered = False
+
+    def cleanup(self) -> None:
+        """Nothing to release (no link); the model stays inspectable (``true_state``)."""
 
     # -- internals -------------------------------------------------------------------------
-    def _require(self, state: str, what: str) -> None:
-        if self.state_name != state:
-            raise HardwareFault(f"sim: {what}() needs state {state!r}, is {self.state_name!r}")
-
     def _hold(self) -> None:
         theta = self.servo.theta.copy()
         self._command = JointCommand(theta_d=theta, dtheta_d=np.zeros_like(theta))

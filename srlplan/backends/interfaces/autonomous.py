@@ -16,11 +16,16 @@ Modes (option ``mode``):
   keep-orientation task is enabled also keeps the tool axis level by itself.)
 * ``circle``: a circle at constant speed (the fondue stirring): ``ee_pose`` with
   position and feed-forward velocity. Centre, radius, period and plane come from
-  the options, else from the plan's trajectory task (``controller.tasks.trajectory.path``),
-  else the circle is centred ``radius`` away from the end effector's start.
+  the options, else from the plan's trajectory task (option ``plan_path``), else
+  the circle is centred ``radius`` away from the end effector's start.
 * ``waypoints``: a sequence of points visited with minimum-jerk segments
   (position and velocity), optionally looping; the points come from the options
-  or, with ``waypoints: regions``, from the centres of the plan's regions.
+  or, with ``waypoints: regions``, from the centres of the plan's regions (option
+  ``plan_region_centres``).
+
+The plan's task data arrive as ``plan_*`` options (the interface declares the
+``uses_plan`` capability; :mod:`srlplan.compose` fills them from the plan file),
+so this module knows no planner.
 
 Every trajectory starts from the end effector's position at activation and
 blends onto the path over ``ramp_s`` (minimum jerk), while the path's own clock
@@ -38,6 +43,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from srlplan.backends.base import InterfaceCommand, JointState
 from srlplan.backends.interfaces.mapping import parse_options
+from srlplan.control.config import CirclePath
 from srlplan.errors import SrlplanInputError
 from srlplan.modules.arm import ArmModel
 from srlplan.modules.kinematics import arm_transforms
@@ -53,7 +59,17 @@ class AutonomousOptions(BaseModel):
     mode: Literal["hold", "keep-level", "circle", "waypoints"] | None = Field(
         None, description="None: keep-level if the plan's controller keeps orientation, circle if "
                           "it has a trajectory path, else hold.")
-    plan: str | None = Field(None, description="Plan file (set by `srlplan run`).")
+    # the plan's task data (set by `srlplan run` from the plan file: capability uses_plan)
+    plan_keep_orientation: bool = Field(
+        False, description="The plan's controller keeps the orientation (default mode keep-level).")
+    plan_tool_axis: Vec3 | None = Field(
+        None, description="The plan's keep-orientation body axis (default of tool_axis).")
+    plan_tip_offset: Vec3 | None = Field(
+        None, description="The plan's end-effector tip offset (default of tip_offset).")
+    plan_path: CirclePath | None = Field(
+        None, description="The plan's trajectory path, if its trajectory task is enabled.")
+    plan_region_centres: list[Vec3] | None = Field(
+        None, description="Centres of the plan's regions, wearer frame (waypoints: regions).")
     frame: Literal["world", "base"] = Field("world", description="Frame of the points given here.")
     # keep-level
     target: Literal["initial", "level"] = Field(
@@ -102,8 +118,8 @@ class AutonomousInterface:
     """The autonomous planner as an ``InterfaceBackend`` (see the module docstring)."""
 
     name = "autonomous"
-    #: `srlplan run` passes the plan file as the ``plan`` option.
-    uses_plan = True
+    #: uses_plan: `srlplan run` passes the plan's task data as the ``plan_*`` options.
+    capabilities = frozenset({"uses_plan"})
 
     def __init__(self) -> None:
         self.options: AutonomousOptions | None = None
@@ -111,36 +127,29 @@ class AutonomousInterface:
 
     # -- lifecycle -------------------------------------------------------------------------
     def configure(self, arm: ArmModel, options: dict) -> None:
-        """Validate the options and resolve the mode and path from them and the plan."""
+        """Validate the options and resolve the mode and path from them and the plan's."""
         o = parse_options(AutonomousOptions, options, self.name)
         self.arm, self.specs, self.options = arm, arm.specs(), o
-        plan = None
-        if o.plan is not None:
-            from srlplan.planner import load_plan
-
-            plan = load_plan(o.plan)
-        tasks = plan.controller.tasks if plan is not None else None
         mode = o.mode
         if mode is None:
-            if tasks is not None and tasks.keep_orientation.enabled:
+            if o.plan_keep_orientation:
                 mode = "keep-level"
-            elif tasks is not None and tasks.trajectory.enabled and tasks.trajectory.path:
+            elif o.plan_path is not None:
                 mode = "circle"
             else:
                 mode = "hold"
         self.mode = mode
         src = "<interface:autonomous options>"
-        self._tool_axis = np.asarray(o.tool_axis, float) / np.linalg.norm(o.tool_axis)
-        if tasks is not None and "tool_axis" not in options:
-            ax = np.asarray(tasks.keep_orientation.body_axis, float)
-            self._tool_axis = ax / np.linalg.norm(ax)
-        self._tip = np.asarray(o.tip_offset if plan is None or "tip_offset" in options
-                               else tasks.end_effector.tip_offset, float)
+        axis = o.plan_tool_axis if o.plan_tool_axis is not None and "tool_axis" not in options \
+            else o.tool_axis
+        self._tool_axis = np.asarray(axis, float) / np.linalg.norm(axis)
+        self._tip = np.asarray(o.plan_tip_offset if o.plan_tip_offset is not None
+                               and "tip_offset" not in options else o.tip_offset, float)
         self._circle = None
         if mode == "circle":
             centre, normal, frame = o.centre, o.normal, o.frame
             radius, period = o.radius, o.period_s
-            path = tasks.trajectory.path if tasks is not None else None
+            path = o.plan_path
             if centre is None and path is not None:
                 centre, normal, frame = path.centre, path.normal, path.frame
                 radius = o.radius if "radius" in options else path.radius
@@ -155,14 +164,9 @@ class AutonomousInterface:
                 raise SrlplanInputError(src, "waypoints", "mode waypoints needs a list of points "
                                         "or 'regions'")
             if wp == "regions":
-                if plan is None or not plan.regions:
+                if not o.plan_region_centres:
                     raise SrlplanInputError(src, "waypoints", "'regions' needs a plan with regions")
-                from pathlib import Path
-
-                from srlplan.planner.regions import region_centre
-
-                base_dir = Path(plan.source).parent if plan.source else Path(o.plan).parent
-                self._points = np.stack([region_centre(r, base_dir) for r in plan.regions])
+                self._points = np.asarray(o.plan_region_centres, float).reshape(-1, 3)
                 self._points_frame = "world"  # plan regions are in the wearer frame = sim world
             else:
                 self._points = np.asarray(wp, float).reshape(-1, 3)

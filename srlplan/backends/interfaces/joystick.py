@@ -28,10 +28,11 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from srlplan.backends.base import InterfaceCommand, JointState, motor_limits
+from srlplan.backends.base import InterfaceCommand, JointState
 from srlplan.backends.interfaces.mapping import parse_options, scaled_deadband
 from srlplan.modules.arm import ArmModel
 from srlplan.modules.kinematics import module_transform
+from srlplan.modules.types import motor_limits
 
 
 class JoystickOptions(BaseModel):
@@ -70,6 +71,7 @@ class JoystickInterface:
     """InterfaceBackend for the miniature Robogami joystick."""
 
     name = "joystick"
+    capabilities: frozenset[str] = frozenset()
 
     def __init__(self) -> None:
         self.options: JoystickOptions | None = None

@@ -110,6 +110,7 @@ class KeyboardInterface:
     """
 
     name = "keyboard"
+    capabilities: frozenset[str] = frozenset()
 
     def __init__(self, fd: int | None = None) -> None:
         self._fd = fd

@@ -164,6 +164,7 @@ class ReplayInterface:
     """InterfaceBackend replaying a run log."""
 
     name = "replay"
+    capabilities: frozenset[str] = frozenset()
 
     def __init__(self) -> None:
         self.options: ReplayOptions | None = None

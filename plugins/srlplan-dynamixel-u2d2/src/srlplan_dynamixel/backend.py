@@ -6,7 +6,8 @@ PC talks TTL itself through a ROBOTIS U2D2 and dynamixel-sdk (Protocol 2.0); eac
 servo runs in position mode and its own position PID tracks theta_d (dtheta_d is
 not sent: the X-series position loop has no velocity feed-forward input).
 
-Lifecycle (srlplan.backends.base, ros2_control manner):
+Transitions (srlplan.backends.base, ros2_control manner; srlplan's runtime keeps the
+lifecycle state and calls them in order):
 
 * ``configure(arm)``: open the port, ping every servo (one per motor, module-major
   ids ``1..3n`` unless ``ids`` is given), torque off, position mode, status
@@ -25,6 +26,7 @@ Lifecycle (srlplan.backends.base, ros2_control manner):
 * ``deactivate()`` / ``on_error()``: goal = last measured position (hold); torque
   stays on unless ``torque_off_on_deactivate`` (the worn arm would drop). A
   protective stop only: an emergency stop must cut servo power in hardware.
+* ``cleanup()``: close the port.
 """
 
 from __future__ import annotations
@@ -37,16 +39,17 @@ import numpy as np
 from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHandler, PortHandler
 from pydantic import BaseModel, ConfigDict, Field
 
-from srlplan.backends.base import JointCommand, JointState, motor_limits
+from srlplan.backends.base import JointCommand, JointState
 from srlplan.errors import HardwareFault, SrlplanInputError
 from srlplan.io import validate
 from srlplan.modules.arm import ArmModel
+from srlplan.modules.types import motor_limits
 from srlplan_dynamixel import control_table as ct
 from srlplan_dynamixel.emulated_bus import EmulatedBus, EmulatedPortHandler
 
 
 class DynamixelOptions(BaseModel):
-    """Constructor options (``--hardware-option key=value`` or the plan)."""
+    """Constructor options (``--hw-opt key=value``)."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
@@ -68,6 +71,7 @@ class DynamixelU2D2:
     """HardwareBackend over a U2D2 (or an in-memory emulated bus)."""
 
     name = "dynamixel-u2d2"
+    capabilities: frozenset[str] = frozenset()
 
     def __init__(self, port_handler: PortHandler | None = None,
                  clock: Callable[[], float] = time.monotonic, **options: Any) -> None:
@@ -75,7 +79,7 @@ class DynamixelU2D2:
         self._port = port_handler
         self._clock = clock
         self._ph = PacketHandler(2.0)
-        self.state_name = "unconfigured"
+        self._torque_on = False
         self._last_state: JointState | None = None
         self._last_good_read = -math.inf
         self._last_read_ok = False
@@ -158,7 +162,6 @@ class DynamixelU2D2:
         self._goal_writer = GroupSyncWrite(self._port, self._ph, *ct.GOAL_POSITION)
         self._last_good_read = self._clock()
         self._fresh_state("configure")
-        self.state_name = "inactive"
 
     def _fresh_state(self, what: str, attempts: int = 3) -> JointState:
         """A state from a successful sync read (never a stale or NaN one), else HardwareFault."""
@@ -175,7 +178,7 @@ class DynamixelU2D2:
         # command = measured state before torque on (nothing jumps)
         self._sync_goal(ct.rad_to_ticks(np.clip(state.theta, self.lo, self.hi), self.zero, self.direction))
         self._write_each(ct.TORQUE_ENABLE, [1] * len(self.ids))
-        self.state_name = "active"
+        self._torque_on = True
         return state
 
     def _sync_read_state(self) -> tuple[np.ndarray, list[int]] | None:
@@ -223,8 +226,6 @@ class DynamixelU2D2:
         if theta.shape != (len(self.ids),) or not np.all(np.isfinite(theta)):
             raise HardwareFault(f"refused command: expected {len(self.ids)} finite angles, "
                                 f"got shape {theta.shape}")
-        if self.state_name != "active":
-            raise HardwareFault(f"write while {self.state_name}")
         ticks = ct.rad_to_ticks(np.clip(theta, self.lo, self.hi), self.zero, self.direction)
         self._sync_goal(np.clip(ticks, self._tick_min, self._tick_max))
 
@@ -238,16 +239,17 @@ class DynamixelU2D2:
                 pass  # link gone: the servos keep their last goal, which holds
 
     def deactivate(self) -> None:
-        try:
-            if self.state_name == "active":
-                self._hold()
-                if self.options.torque_off_on_deactivate:
-                    self._write_each(ct.TORQUE_ENABLE, [0] * len(self.ids))
-        finally:  # a failed torque-off still releases the port (and says so by raising)
-            if self._port is not None and self._port.is_open:
-                self._port.closePort()
-            self.state_name = "unconfigured"
+        if self._torque_on:
+            self._hold()
+            if self.options.torque_off_on_deactivate:
+                self._torque_on = False
+                self._write_each(ct.TORQUE_ENABLE, [0] * len(self.ids))
 
     def on_error(self) -> None:
         self._hold()
-        self.state_name = "error"
+
+    def cleanup(self) -> None:
+        """Release the bus: close the port (also after a failed deactivate)."""
+        if self._port is not None and self._port.is_open:
+            self._port.closePort()
+        self._torque_on = False

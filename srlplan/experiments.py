@@ -15,7 +15,8 @@ Evaluation", Fig. 5; Results "Adaptable Control Strategy", scenario iii).
 Both run the real pipeline: :class:`srlplan.control.qp.QPController` ->
 :class:`srlplan.control.safety.SafetyFilter` -> the ``sim`` hardware plugin
 (cascaded-PID servo model, Fig. S5) -> :class:`srlplan.control.runtime.Runtime`,
-with the ``autonomous`` interface plugin. The end-effector angles are measured on
+with the ``autonomous`` interface plugin, wired here like :func:`srlplan.compose.run_plan`
+wires a plan (layer 8). The end-effector angles are measured on
 the simulated arm's true (noise-free) joint state, as the paper measured them
 with motion capture, not on the encoder reading the controller sees.
 """
@@ -28,7 +29,13 @@ from typing import Any
 
 import numpy as np
 
-from srlplan.control.runtime import RunSummary, Runtime, build_hardware, build_interface
+from srlplan.backends.hardware.sim import WearerProfile
+from srlplan.body import load_body
+from srlplan.compose import JsonlLog, build_hardware, build_interface
+from srlplan.control.config import ControllerConfig, default_controller_config
+from srlplan.control.qp import QPController
+from srlplan.control.runtime import RunSummary, Runtime
+from srlplan.control.safety import SafetyFilter
 from srlplan.modules.arm import ArmModel
 from srlplan.modules.kinematics import arm_transforms
 
@@ -60,17 +67,12 @@ def _stats(x: np.ndarray) -> dict[str, float]:
 
 
 def _mount_pose(body: str, placement: str) -> np.ndarray:
-    from srlplan.body import load_body
-
     return np.asarray(load_body(body).placements[placement].pose(), float)
 
 
 def _run(arm: ArmModel, config, hw_options: dict, iface_options: dict, duration: float,
          realtime: bool, log) -> tuple[RunSummary, dict[str, list], Any]:
     """Run the loop; record the true end-effector pose and the wearer's torso angles."""
-    from srlplan.control.qp import QPController
-    from srlplan.control.safety import SafetyFilter
-
     dt = float(config.solver.dt)
     hw = build_hardware("sim", hw_options, dt=dt, realtime=realtime)
     iface = build_interface("autonomous")
@@ -90,7 +92,8 @@ def _run(arm: ArmModel, config, hw_options: dict, iface_options: dict, duration:
         rec["p_cmd"].append(np.full(3, np.nan) if p_cmd is None else np.asarray(p_cmd, float))
 
     rt = Runtime(arm, QPController(config), hw, iface, SafetyFilter.from_config(config), dt=dt,
-                 duration=duration, realtime=realtime, log=log, interface_options=iface_options,
+                 duration=duration, realtime=realtime, log=None if log is None else JsonlLog(log),
+                 interface_options=iface_options,
                  on_tick=on_tick, header={"experiment": True})
     return rt.run(), rec, hw
 
@@ -125,8 +128,6 @@ def cup_stabilization(*, body: str = "average", servo: dict | None = None,
     full mug, 0.35 kg) and its own weight.
     Statistics over the wearer's disturbance profile (after ``settle_s`` at rest).
     """
-    from srlplan.control.config import ControllerConfig, default_controller_config
-
     arm = ArmModel(placement="chest", modules=["strong", "strong"])
     T_wb = _mount_pose(body, "chest")
     theta0 = np.radians(45.0)
@@ -138,8 +139,6 @@ def cup_stabilization(*, body: str = "average", servo: dict | None = None,
     cfg["tasks"]["end_effector"]["position_weight"] = keep["weight"] / 100.0
     config = ControllerConfig.model_validate(cfg)
     wearer_opts = {"kind": "fig5b", **(wearer or {})}
-    from srlplan.backends.hardware.sim import WearerProfile
-
     profile = WearerProfile(**wearer_opts)
     duration = profile.duration + settle_s
     hw_opts = {"mount_pose": T_wb.tolist(), "wearer": wearer_opts, "initial_theta_deg": 45.0,
@@ -174,8 +173,6 @@ def fondue_stir(*, body: str = "average", servo: dict | None = None, turns: floa
     circle. The arm carries ``payload_kg`` (tasks/fondue.yaml: the fork, 0.10 kg).
     Error statistics over whole turns after the ramp.
     """
-    from srlplan.control.config import default_controller_config
-
     c = {**FONDUE_CIRCLE, **(circle or {})}
     arm = ArmModel(placement="back", modules=["strong", "strong"])
     T_wb = _mount_pose(body, "back")
