@@ -16,7 +16,8 @@ from srlplan.geometry import matrix_rpy, rpy_matrix
 from srlplan.planner.regions import (region_in_wearer, region_volume,
                                      sample_region, task_to_wearer)
 from srlplan.planner.schema import DaySpec, Region, Stance
-from srlplan.planner.solver import Candidate, Solution, module_mixes, rank_key
+from srlplan.planner.evaluate import Candidate, module_mixes, rank_key
+from srlplan.planner.solver import Solution
 from srlplan.planner.autonomy import AutonomyChoice
 
 SPECS = {"strong": STRONG, "lightweight": LIGHTWEIGHT}
@@ -181,7 +182,7 @@ def test_thin_slanted_mesh_is_sampled_within_a_small_budget(tmp_path, monkeypatc
     from srlplan.errors import SrlplanInputError
     from srlplan.planner.load import LoadedTask
     from srlplan.planner.schema import TaskSpec
-    from srlplan.planner.solver import Evaluator
+    from srlplan.planner.evaluate import Evaluator
 
     spec = TaskSpec.model_validate({"srlplan": 1, "name": "t", "regions": [
         {"name": "rod", "kind": "non-collaborative",
@@ -309,7 +310,7 @@ class _HalfSpaces:
 def test_coverage_is_the_share_of_the_region_volume_with_the_stance_applied(tmp_path):
     from srlplan.planner.load import LoadedTask
     from srlplan.planner.schema import TaskSpec
-    from srlplan.planner.solver import Evaluator
+    from srlplan.planner.evaluate import Evaluator
 
     spec = TaskSpec.model_validate({
         "srlplan": 1, "name": "t",

@@ -17,10 +17,14 @@ __all__ = ["LoadedTask", "load_task", "load_day", "TaskSpec", "DaySpec", "Region
 
 
 def __getattr__(name):  # lazy: keep `import srlplan.planner` light
-    if name in ("solve", "Solution", "Candidate"):
+    if name in ("solve", "Solution"):
         from srlplan.planner import solver
 
         return getattr(solver, name)
+    if name == "Candidate":
+        from srlplan.planner import evaluate
+
+        return evaluate.Candidate
     if name in ("build_plan", "write_plan", "load_plan", "Plan"):
         from srlplan.planner import plan
 

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import networkx as nx
 
 from srlplan.planner.schema import DaySpec
-from srlplan.planner.solver import Candidate, Solution
+from srlplan.planner.evaluate import Candidate
+from srlplan.planner.solver import Solution
 
 
 def module_changes(a: tuple[str, ...], b: tuple[str, ...]) -> tuple[int, int]:

@@ -28,8 +28,8 @@ import math
 
 import numpy as np
 
-from srlplan.planner.solver import (Candidate, Evaluator, enumerate_candidates, module_mixes,
-                                    rank_key)
+from srlplan.planner.evaluate import (Candidate, Evaluator, enumerate_candidates,
+                                      module_mixes, rank_key)
 
 EXTRA_MODULES = 2
 SCREEN_SAMPLES = 256
