@@ -33,7 +33,11 @@ def test_defaults_follow_autonomy_and_round_trip_through_yaml(tmp_path):
     atomic_write_text(path, yaml.safe_dump(auto.model_dump(mode="json"), sort_keys=False))
     again = load_model(ControllerConfig, path)
     assert again == auto
-    assert [c.between for c in again.contact_list()] == [(0, 1)]
+    # plan files written before the fixed contacts became the stack itself say
+    # `contacts: null`, which still loads (and means the stack)
+    legacy = auto.model_dump(mode="json")
+    legacy["constraints"]["contacts"] = None
+    assert load_model(ControllerConfig, _write(tmp_path, legacy)) == auto
 
 
 def test_task_hints_choose_tasks():
@@ -86,10 +90,9 @@ def _write(tmp_path, data):
         {"body_a": "plate0", "body_b": "plate2", "interaction_distance": 0.01,
          "safety_distance": 0.02}]), "constraints.self_collision.pairs.0", "below"),
     (lambda d: d["constraints"].update(contacts=[{"between": [0, 2]}]),
-     "constraints.contacts.0", "module i to module i+1"),
+     "constraints", "no longer a setting"),
     (lambda d: d["constraints"]["hinge_limits"].update(min_deg=100, max_deg=20), "", "below"),
-    (lambda d: d["constraints"].update(contacts=[]), "", "exactly once"),
-    (lambda d: d["constraints"].update(contacts=[{"between": [1, 2]}]), "", "does not exist"),
+    (lambda d: d["constraints"].update(contacts=[]), "constraints", "no longer a setting"),
 ])
 def test_yaml_errors_name_file_line_and_field(tmp_path, edit, field, needle):
     data = default_controller_config(ARM, "autonomous", {}).model_dump(mode="json")

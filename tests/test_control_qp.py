@@ -384,7 +384,7 @@ def test_an_unwritable_qp_cache_still_compiles(tmp_path, monkeypatch):
     """$SRLPLAN_CACHE_DIR not writable: the library is kept for this process, not an error."""
     import casadi as ca
 
-    from srlplan.control.qp import compiled
+    from srlplan.control.codegen import compiled
 
     blocker = tmp_path / "cache"
     blocker.write_text("a file, not a folder")
@@ -392,3 +392,82 @@ def test_an_unwritable_qp_cache_still_compiles(tmp_path, monkeypatch):
     x = ca.SX.sym("x")
     f = compiled(ca.Function(f"cache_probe_{tmp_path.name[-8:]}", [x], [3 * x]))
     assert float(f(2.0)) == 6.0
+
+
+def _independent_tick(cfg, theta, theta_post, dtheta_prev, target):
+    """The tick's QP rebuilt from the maths of docs/control.md with nothing of the
+    controller: finite-difference Jacobians of the numpy kinematics, the joint boxes
+    written out, solved as a bounded least-squares problem by scipy (lsq_linear).
+    Tasks: posture (active + passive), end-effector position, damping; limits: position
+    (braking distance), velocity, acceleration. Hinge rows (implied) and collisions off."""
+    from scipy.optimize import lsq_linear
+
+    from srlplan.modules.legs import hinge_angles
+
+    specs = cfg.arm.specs()
+    n3 = theta.size
+    ee, post, reg = cfg.tasks.end_effector, cfg.tasks.posture, cfg.tasks.regularisation
+
+    def tip(q):
+        return arm_transforms(q.reshape(-1, 3), specs)[-1][:3, 3]
+
+    def folds(q):
+        return np.concatenate([np.asarray(hinge_angles(tuple(q[3 * i:3 * i + 3, None]), s).mid)
+                               [:, 0] for i, s in enumerate(specs)])
+
+    def jac(f, q, h=1e-7):
+        return np.stack([(f(q + h * e) - f(q - h * e)) / (2 * h) for e in np.eye(n3)], axis=1)
+
+    rows = [np.sqrt(ee.position_weight) * jac(tip, theta),
+            np.sqrt(post.weight) * np.eye(n3),
+            np.sqrt(post.weight * post.passive_weight) * jac(folds, theta),
+            np.sqrt(reg) * np.eye(n3)]
+    rhs = [np.sqrt(ee.position_weight) * ee.position_stiffness * (target - tip(theta)),
+           np.sqrt(post.weight) * post.stiffness * (theta_post - theta),
+           np.sqrt(post.weight * post.passive_weight) * post.stiffness
+           * (folds(theta_post) - folds(theta)),
+           np.zeros(n3)]
+    lo, hi, vmax, amax = joint_limit_arrays(cfg)
+    dt = cfg.solver.dt
+
+    def brake(d):
+        return -amax * dt + np.sqrt((amax * dt) ** 2 + 2 * amax * np.maximum(d, 0))
+
+    lower = np.maximum.reduce([-brake(theta - lo), -vmax, dtheta_prev - amax * dt])
+    upper = np.minimum.reduce([brake(hi - theta), vmax, dtheta_prev + amax * dt])
+    sol = lsq_linear(np.vstack(rows), np.concatenate(rhs), bounds=(lower, upper),
+                     method="bvls", tol=1e-14)
+    return sol.x, lower, upper
+
+
+@pytest.mark.parametrize("plugin", ["daqp", "qpoases"])  # active-set: exact optima
+def test_tick_equals_an_independent_solve_of_the_same_problem(plugin):
+    """The controller's dtheta against scipy on the QP built from the numpy kinematics,
+    at ticks where the acceleration box binds (the start), where the velocity box binds
+    (full speed toward a far target) and where nothing binds (converging)."""
+    arm = ArmModel(placement="back", modules=["strong", "lightweight"])
+    d = default_controller_config(arm, "autonomous", {}).model_dump()
+    d["solver"].update(jit=False, plugin=plugin)
+    d["constraints"]["self_collision"]["enabled"] = False
+    d["constraints"]["joint_limits"]["velocity_scale"] = 0.25  # so that the speed limit binds
+    cfg = ControllerConfig.model_validate(d)
+    ctrl = QPController(cfg)
+    theta0 = np.radians([40, 50, 45, 45, 42, 48])
+    s0 = JointState(0.0, theta0, np.zeros(6))
+    ctrl.reset(s0)
+    far = ctrl.ee_pose(JointState(0, np.radians([20, 70, 60, 30, 70, 25]), np.zeros(6)))[:3, 3]
+    state, prev = s0, np.zeros(6)
+    kinds = set()
+    for k in range(160):
+        cmd = InterfaceCommand(kind="ee_pose", ee_position=far)
+        out, info = ctrl.step(state, cmd)
+        assert info.status == "ok"
+        if k in (0, 1, 12, 20, 40, 80, 159):
+            ref, lower, upper = _independent_tick(cfg, state.theta, theta0, prev, far)
+            assert np.allclose(out.dtheta_d, ref, atol=2e-5 * max(1.0, np.abs(ref).max())), k
+            kinds.update(a.split(":")[0] for a in info.active_constraints)
+            # and the tick is what it says: theta_d = theta + dt dtheta
+            assert np.allclose(out.theta_d, state.theta + DT * out.dtheta_d, atol=1e-15)
+        prev = out.dtheta_d
+        state = JointState(state.t + DT, out.theta_d, out.dtheta_d)
+    assert {"acceleration_limit", "velocity_limit"} <= kinds

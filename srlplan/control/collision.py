@@ -33,6 +33,7 @@ import casadi as ca
 import coal
 import numpy as np
 
+from srlplan.control.codegen import compiled
 from srlplan.control.config import body_names
 from srlplan.modules.kinematics import _PHI, CasadiOps, module_mid_joints, module_transform
 from srlplan.modules.types import ModuleSpec
@@ -192,8 +193,6 @@ class SelfCollisionModel:
             *[ca.vertcat(ca.reshape(F[:3, :3].T, 9, 1), F[:3, 3]) for F in frames])),
             ca.densify(ca.vertcat(*gap)) if gap else ca.DM.zeros(0, 1)])
         if self.jit and gap:
-            from srlplan.control.qp import compiled
-
             self.frames_fn = compiled(self.frames_fn)
         pl = ca.SX.sym("p_local", 3)
         self._point_jac = [ca.Function(f"pj_{k}", [th, pl], [ca.jacobian(
@@ -238,7 +237,7 @@ class SelfCollisionModel:
     @classmethod
     def from_config(cls, cfg, specs: list[ModuleSpec], jit: bool = False) -> SelfCollisionModel:
         """From ``constraints.self_collision`` of a ControllerConfig (``jit``: compile the
-        frame/broad-phase function, see :func:`srlplan.control.qp.compiled`)."""
+        frame/broad-phase function, see :func:`srlplan.control.codegen.compiled`)."""
         n = len(specs)
         names = body_names(n)
         index = {b: k for k, b in enumerate(names)}

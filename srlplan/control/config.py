@@ -311,20 +311,28 @@ class ClosedChain(_Model):
     tolerance_m: float = Field(1e-6, gt=0, description="Residual above which a step is 'failed'.")
 
 
-class FixedContact(_Model):
-    """Fixed contact: top face of module ``between[0]`` on the base of ``between[1]``."""
-
-    between: tuple[int, int] = Field(description="Module indices (i, i+1), base first.")
-
-    @model_validator(mode="after")
-    def _adjacent(self):
-        a, b = self.between
-        if a < 0 or b != a + 1:
-            raise ValueError("a fixed contact joins module i to module i+1")
-        return self
-
-
 class Constraints(_Model):
+    """The constraints of the QP (paper, Methods: per module, closed chains, active joint
+    limits, folding hinges, self-collision; between modules, fixed contacts).
+
+    The fixed contacts between modules are the stack itself (``arm.modules``, module i's
+    top face on module i+1's base, srlplan.control.limits.closed_chain); reconfiguration
+    adds or removes them by changing the module list. Plan files written before this
+    schema carry ``contacts: null``, which is accepted and means just that; any other
+    value is refused.
+    """
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_contacts(cls, data):
+        if isinstance(data, dict) and "contacts" in data:
+            if data["contacts"] is not None:
+                raise ValueError("constraints.contacts is no longer a setting: the fixed "
+                                 "contacts are every adjacent pair of arm.modules (change "
+                                 "the module list to add or remove one)")
+            data = {k: v for k, v in data.items() if k != "contacts"}
+        return data
+
     joint_limits: JointLimits = Field(default_factory=JointLimits,
                                       description="Motor position/velocity/acceleration limits.")
     hinge_limits: HingeLimits = Field(default_factory=HingeLimits,
@@ -333,8 +341,6 @@ class Constraints(_Model):
                                           description="Self-collision pairs (velocity damper).")
     closed_chain: ClosedChain = Field(default_factory=ClosedChain,
                                       description="Loop closures of every module.")
-    contacts: list[FixedContact] | None = Field(
-        None, description="Fixed contacts between stacked modules; None = every adjacent pair.")
 
 
 def joint_limit_arrays(config: "ControllerConfig"):
@@ -408,18 +414,6 @@ class ControllerConfig(_Model):
                 raise ValueError(f"tasks.posture.{name} needs {n3} values (3 per module), "
                                  f"got {len(v)}")
         n = len(self.arm.modules)
-        contacts = self.constraints.contacts
-        if contacts is not None:
-            for c in contacts:
-                if c.between[1] >= n:
-                    raise ValueError(f"constraints.contacts: module {c.between[1]} does not "
-                                     f"exist (arm has {n})")
-            have = sorted(c.between for c in contacts)
-            need = [(i, i + 1) for i in range(n - 1)]
-            if have != need:
-                raise ValueError("constraints.contacts must join every stacked module to the next "
-                                 f"exactly once ({need}); a stack without one of them is two "
-                                 "arms: change arm.modules (QPController.reconfigure) instead")
         pairs = self.constraints.self_collision.pairs
         if pairs:
             names = set(body_names(n))
@@ -432,12 +426,6 @@ class ControllerConfig(_Model):
         if hl.min_deg is not None and hl.max_deg is not None and hl.min_deg >= hl.max_deg:
             raise ValueError("constraints.hinge_limits: min_deg must be below max_deg")
         return self
-
-    def contact_list(self) -> list[FixedContact]:
-        """The fixed contacts in force (default: every adjacent module pair)."""
-        if self.constraints.contacts is not None:
-            return list(self.constraints.contacts)
-        return [FixedContact(between=(i, i + 1)) for i in range(len(self.arm.modules) - 1)]
 
 
 # --------------------------------------------------------------------------- defaults

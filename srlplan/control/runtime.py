@@ -41,8 +41,9 @@ from srlplan.control.safety import SafetyFilter
 from srlplan.errors import HardwareFault, SrlplanInputError
 from srlplan.modules.arm import ArmModel
 
-#: StepInfo.status values that mean the QP produced a usable solution.
-SOLVER_OK = frozenset({"ok", "success", "solved", "optimal"})
+#: StepInfo.status values that mean the QP produced a usable solution (StepInfo.status is
+#: one of ok / failed / nan, srlplan.control.qp).
+SOLVER_OK = frozenset({"ok"})
 
 
 # ----------------------------------------------------------------------------- logging

@@ -1,7 +1,8 @@
 """On-disk cache of workspace results, keyed by a content hash.
 
-Directory: ``$SRLPLAN_CACHE_DIR`` (default ``~/.cache/srlplan``), sub-folder
-``workspace``. The key hashes everything that determines a result (the body
+Directory: the sub-folder ``workspace`` of the one cache root
+(srlplan.cache.cache_root: ``$SRLPLAN_CACHE_DIR``, default ``~/.cache/srlplan``).
+The key hashes everything that determines a result (the body
 spec, the module geometry, the method and its parameters, and
 :data:`CODE_VERSION`, bumped whenever an algorithm changes). Files are written
 atomically (srlplan.io.atomic_write_bytes), so a crash never leaves a partial
@@ -14,13 +15,13 @@ import functools
 import hashlib
 import io
 import json
-import os
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from srlplan.cache import cache_root
 from srlplan.io import atomic_write_bytes
 
 CODE_VERSION = "workspace-9"
@@ -28,8 +29,7 @@ CODE_VERSION = "workspace-9"
 
 def cache_dir() -> Path:
     """The cache folder (created lazily on first write)."""
-    root = os.environ.get("SRLPLAN_CACHE_DIR") or str(Path.home() / ".cache" / "srlplan")
-    return Path(root) / "workspace"
+    return cache_root() / "workspace"
 
 
 def content_key(kind: str, payload: Any) -> str:
