@@ -7,6 +7,20 @@ it on stderr as ``file:line: [field] message`` and exits with code 2.
 
 from __future__ import annotations
 
+MAX_MESSAGE_CHARS = 600
+"""Longest message (and field) an error prints; a user's value echoed in it is cut."""
+
+
+def printable(text: str, limit: int = MAX_MESSAGE_CHARS) -> str:
+    """``text`` on one line for a terminal: control characters (newlines, ANSI escapes)
+    shown as escapes, and cut to ``limit`` characters with a note of how many were left
+    out (a name or value from a hostile file must not flood or drive the terminal)."""
+    out = "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii")
+                  for c in text[: limit + 1])
+    if len(text) > limit or len(out) > limit:
+        out = out[:limit] + f"... ({len(text):,} characters)"
+    return out
+
 
 class SrlplanError(Exception):
     """Base class of every srlplan exception."""
@@ -31,9 +45,11 @@ class SrlplanInputError(SrlplanError):
         super().__init__(self.format())
 
     def format(self) -> str:
-        where = self.file if self.line is None else f"{self.file}:{self.line}"
-        loc = f" [{self.field}]" if self.field else ""
-        return f"{where}:{loc} {self.message}"
+        """``file:line: [field] message`` on one line, each part bounded (:func:`printable`)."""
+        file = printable(self.file, 300)
+        where = file if self.line is None else f"{file}:{self.line}"
+        loc = f" [{printable(self.field, 200)}]" if self.field else ""
+        return f"{where}:{loc} {printable(self.message)}"
 
 
 class HardwareFault(SrlplanError):

@@ -10,6 +10,7 @@ failure never leaves a half-written file.
 from __future__ import annotations
 
 import os
+import reprlib
 import tempfile
 from pathlib import Path
 from typing import Any, TypeVar
@@ -20,6 +21,19 @@ from pydantic import BaseModel, ValidationError
 from srlplan.errors import SrlplanInputError
 
 M = TypeVar("M", bound=BaseModel)
+
+# Bounds on every YAML input (docs/tasks.md, "Limits"). A hostile file is rejected before
+# any work proportional to its expanded size: the byte limit bounds parsing, the node,
+# depth and alias limits bound what the parsed node graph would expand to (a 700-byte
+# alias bomb expands to billions of nodes; the parser itself keeps it as a small graph).
+MAX_YAML_BYTES = 16 * 2**20
+"""Largest YAML file read [bytes] (16 MiB: ~400k three-number points, parsed in ~12 s)."""
+MAX_YAML_NODES = 2_000_000
+"""Most YAML nodes (scalars, sequences, mappings) of the document with every alias expanded."""
+MAX_YAML_DEPTH = 64
+"""Deepest nesting of sequences and mappings (with aliases expanded)."""
+MAX_YAML_ALIASES = 1000
+"""Most alias uses (``*name``) in one document."""
 
 
 class _UniqueKeyLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml: ~10x faster
@@ -60,13 +74,88 @@ def _line_of(root: yaml.Node | None, loc: tuple[Any, ...]) -> int | None:
     return line
 
 
-def read_yaml(path: str | Path) -> tuple[Any, yaml.Node | None]:
-    """Parse a YAML file; return (data, node tree for line look-ups).
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.MappingNode):
+        return [n for kv in node.value for n in kv]
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    return []
+
+
+def check_bounds(root: yaml.Node, source: str) -> None:
+    """Reject a node graph whose expansion exceeds MAX_YAML_NODES / _DEPTH / _ALIASES.
+
+    An alias makes two places share one node, so the graph is a DAG (or, for a
+    recursive anchor, has a cycle). One iterative post-order walk sizes every shared node
+    once: expanded size = 1 + the children's sizes, depth = 1 + the deepest child's, in
+    time linear in the graph, whatever the expansion.
 
     Raises:
-        SrlplanInputError: missing file, undecodable bytes or malformed YAML.
+        SrlplanInputError: naming the line of the node where a bound is first exceeded.
+    """
+    size: dict[int, int] = {}
+    depth: dict[int, int] = {}
+    on_path: set[int] = set()
+    edges = 0
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+
+    def fail(node: yaml.Node, what: str) -> None:
+        raise SrlplanInputError(source, "", what, node.start_mark.line + 1)
+
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        kids = _children(node)
+        if done:
+            on_path.discard(key)
+            size[key] = 1 + sum(size[id(k)] for k in kids)
+            depth[key] = 1 + max((depth[id(k)] for k in kids), default=0)
+            if size[key] > MAX_YAML_NODES:
+                fail(node, f"the document expands to more than {MAX_YAML_NODES:,} YAML nodes "
+                     "(aliases counted at every use); srlplan reads documents up to that size")
+            if depth[key] > MAX_YAML_DEPTH:
+                fail(node, f"nesting deeper than {MAX_YAML_DEPTH} levels (aliases expanded)")
+            continue
+        if key in size:
+            continue
+        on_path.add(key)
+        stack.append((node, True))
+        edges += len(kids)
+        for k in kids:
+            if id(k) in on_path:
+                fail(k, "recursive alias (a node that contains itself)")
+            if id(k) not in size:
+                stack.append((k, False))
+    aliases = edges - (len(size) - 1)
+    if aliases > MAX_YAML_ALIASES:
+        fail(root, f"{aliases:,} alias uses; srlplan reads documents with up to "
+             f"{MAX_YAML_ALIASES:,}")
+
+
+def read_yaml(path: str | Path) -> tuple[Any, yaml.Node | None]:
+    """Parse a YAML file once; return (data, node tree for line look-ups).
+
+    The file is bounded before anything is built from it: at most MAX_YAML_BYTES, and
+    the composed node graph within MAX_YAML_NODES / MAX_YAML_DEPTH / MAX_YAML_ALIASES
+    (:func:`check_bounds`); only then are the Python objects constructed, from the same
+    node graph (the text is parsed once).
+
+    Raises:
+        SrlplanInputError: missing file, a file over the limits, undecodable bytes or
+            malformed YAML.
     """
     path = Path(path)
+    try:
+        nbytes = path.stat().st_size
+    except FileNotFoundError:
+        raise SrlplanInputError(str(path), "", "file not found") from None
+    except OSError as exc:
+        raise SrlplanInputError(str(path), "", f"cannot read: {exc.strerror}") from None
+    if path.is_file() and nbytes > MAX_YAML_BYTES:
+        raise SrlplanInputError(str(path), "", f"file is {nbytes / 2**20:.1f} MiB; srlplan "
+                                f"reads YAML files up to {MAX_YAML_BYTES // 2**20} MiB "
+                                "(docs/tasks.md, 'Limits'): subsample a large point set or "
+                                "give the region as a mesh file")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -77,15 +166,31 @@ def read_yaml(path: str | Path) -> tuple[Any, yaml.Node | None]:
         raise SrlplanInputError(str(path), "", f"not UTF-8 text ({exc.reason})") from None
     except OSError as exc:
         raise SrlplanInputError(str(path), "", f"cannot read: {exc.strerror}") from None
+    loader = _UniqueKeyLoader(text)
     try:
-        root = yaml.compose(text, Loader=_UniqueKeyLoader)
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - SafeLoader subclass
+        root = loader.get_single_node()
+        if root is not None:
+            check_bounds(root, str(path))
+        data = None if root is None else loader.construct_document(root)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         line = mark.line + 1 if mark is not None else None
         problem = " ".join(str(getattr(exc, "problem", None) or exc).split())  # one line
         raise SrlplanInputError(str(path), "", f"malformed YAML: {problem}", line) from None
+    finally:
+        loader.dispose()
     return data, root
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 2, 4, 4, 4
+_REPR.maxstring, _REPR.maxother, _REPR.maxlong = 40, 40, 40
+
+
+def short_repr(value: Any) -> str:
+    """``repr`` of a user's value for an error message, bounded in length and in the
+    work it takes (a shared, deeply aliased list is not walked whole)."""
+    return _REPR.repr(value)
 
 
 def validate(model: type[M], data: Any, source: str, root: yaml.Node | None = None,
@@ -96,7 +201,8 @@ def validate(model: type[M], data: Any, source: str, root: yaml.Node | None = No
     except ValidationError as exc:
         err = exc.errors()[0]
         loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
-        field = ".".join(str(p) for p in loc)
+        field = ".".join(p if isinstance(p, str) and len(p) <= 40 else
+                         (str(p) if not isinstance(p, str) else short_repr(p)) for p in loc)
         msg = err["msg"]
         if err["type"] == "value_error":   # our validators' own words, without pydantic's prefix
             msg = msg.removeprefix("Value error, ")
@@ -105,7 +211,7 @@ def validate(model: type[M], data: Any, source: str, root: yaml.Node | None = No
         elif err["type"] == "missing":
             msg = "required field is missing"
         elif "input" in err and err["type"] not in ("value_error", "assertion_error"):
-            msg = f"{msg} (got {err['input']!r})"
+            msg = f"{msg} (got {short_repr(err['input'])})"
         more = len(exc.errors()) - 1
         if more:
             msg += f" (+{more} more error{'s' if more > 1 else ''})"

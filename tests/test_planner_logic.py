@@ -178,6 +178,8 @@ def test_thin_slanted_mesh_is_sampled_within_a_small_budget(tmp_path, monkeypatc
     assert (np.linalg.norm(pts - np.outer(along, axis), axis=1) <= 0.0021).all()
     assert along.min() < -0.4 and along.max() > 0.4             # spread along the rod
     # no point inside within the budget: an input error naming the region, not a traceback
+    # (a torus: the first quadrature point is its box's centre, in the hole)
+    trimesh.creation.torus(0.1, 0.01).export(tmp_path / "ring.stl")
     monkeypatch.setattr(regions, "MESH_CANDIDATES", 1)
     from srlplan.errors import SrlplanInputError
     from srlplan.planner.load import LoadedTask
@@ -185,12 +187,12 @@ def test_thin_slanted_mesh_is_sampled_within_a_small_budget(tmp_path, monkeypatc
     from srlplan.planner.evaluate import Evaluator
 
     spec = TaskSpec.model_validate({"srlplan": 1, "name": "t", "regions": [
-        {"name": "rod", "kind": "non-collaborative",
-         "shape": {"type": "mesh", "file": "rod.stl"}}]})
+        {"name": "ring", "kind": "non-collaborative",
+         "shape": {"type": "mesh", "file": "ring.stl"}}]})
     with pytest.raises(SrlplanInputError) as exc:
         Evaluator(LoadedTask(spec=spec, source="t.yaml", base_dir=tmp_path, body=None))
     assert (exc.value.file, exc.value.field) == ("t.yaml", "regions.0.shape")
-    assert "no sample fell inside" in exc.value.message
+    assert "no quadrature point fell inside" in exc.value.message
 
 
 @settings(max_examples=20, deadline=None)

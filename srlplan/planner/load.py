@@ -54,6 +54,29 @@ def is_day_file(data: Any) -> bool:
     return isinstance(data, dict) and "tasks" in data and "regions" not in data
 
 
+def is_plan_file(data: Any) -> bool:
+    """A plan file (``srlplan solve --out``) has ``chosen`` and neither regions nor tasks."""
+    return isinstance(data, dict) and "chosen" in data and "regions" not in data \
+        and "tasks" not in data
+
+
+MAX_POINTS = 200_000
+"""Most points in one points region (docs/tasks.md, "Limits"): parsing YAML costs ~25 us
+a point, so this bounds a task file to seconds; a larger cloud belongs in a mesh."""
+
+
+def _check_sizes(spec: TaskSpec, source: str, root) -> None:
+    from srlplan.planner.schema import PointsShape
+
+    for i, r in enumerate(spec.regions):
+        if isinstance(r.shape, PointsShape) and len(r.shape.points_m) > MAX_POINTS:
+            raise SrlplanInputError(source, f"regions.{i}.shape.points_m",
+                                    f"{len(r.shape.points_m):,} points; a points region holds "
+                                    f"up to {MAX_POINTS:,} (docs/tasks.md, 'Limits'): subsample "
+                                    "it or give the region as a mesh file",
+                                    _line(root, "regions", i, "shape", "points_m"))
+
+
 def load_task_data(data: Any, root, source: str, base_dir: Path) -> LoadedTask:
     """Validate parsed YAML ``data`` as a task (see :func:`load_task`)."""
     from srlplan.body import load_body
@@ -62,6 +85,7 @@ def load_task_data(data: Any, root, source: str, base_dir: Path) -> LoadedTask:
     data = _mapping(data, source, root)
     kinds = names("modules")
     spec = validate(TaskSpec, data, source, root, context={"module_kinds": kinds})
+    _check_sizes(spec, source, root)
     ref = _body_ref(spec.body, base_dir)
     if isinstance(ref, Path) and not ref.is_file():
         # the task's field is what is wrong (errors inside a body file name that file)
@@ -92,17 +116,31 @@ def load_task(path: str | Path) -> LoadedTask:
     return load_task_data(data, root, str(path), path.parent)
 
 
-def load_day(path: str | Path) -> tuple[DaySpec, list[LoadedTask]]:
-    """Read a day file and every task it names (paths relative to the day file)."""
+def load_day(path: str | Path, parsed: tuple[Any, Any] | None = None
+             ) -> tuple[DaySpec, list[LoadedTask]]:
+    """Read a day file and every task it names (paths relative to the day file).
+
+    ``parsed``: the day file's (data, root) when the caller has read it already (it is
+    parsed once). A listed file that is itself a day file (or a plan file) is an error at
+    its line of the day file: day files do not nest.
+    """
     path = Path(path)
-    data, root = read_yaml(path)
+    data, root = parsed if parsed is not None else read_yaml(path)
     data = _mapping(data, str(path), root)
     day = validate(DaySpec, data, str(path), root)
     tasks = []
     for i, rel in enumerate(day.tasks):
         tpath = path.parent / rel
+        where = (str(path), f"tasks.{i}")
         if not tpath.is_file():
-            raise SrlplanInputError(str(path), f"tasks.{i}", f"task file not found: {tpath}",
+            raise SrlplanInputError(*where, f"task file not found: {tpath}",
                                     _line(root, "tasks", i))
-        tasks.append(load_task(tpath))
+        tdata, troot = read_yaml(tpath)
+        if is_day_file(tdata):
+            raise SrlplanInputError(*where, f"{tpath} is a day file; day files cannot nest "
+                                    "(list task files only)", _line(root, "tasks", i))
+        if is_plan_file(tdata):
+            raise SrlplanInputError(*where, f"{tpath} is a plan file; a day file lists task "
+                                    "files", _line(root, "tasks", i))
+        tasks.append(load_task_data(tdata, troot, str(tpath), tpath.parent))
     return day, tasks

@@ -1,19 +1,26 @@
-"""Region geometry: frames, volumes, deterministic point sampling, meshes.
+"""Region geometry: frames, volumes, deterministic quadrature points, meshes.
 
-Coverage (paper Eq. 4, ``T_C in C`` and ``T in A``) is measured as the share of
-a region's volume inside a workspace set, estimated by uniform samples inside
-the region (:mod:`srlplan.planner.coverage`). Samples are drawn once in the
-region's own frame, with a seed derived from the region name (so results do
-not depend on region order), and moved into the wearer frame W by the
-stance, T_WT = T_TW^-1 (docs/architecture.md, "Frames"). Moving the wearer
-(the repositioning search) only re-transforms the same samples.
+Coverage (paper Eq. 4, ``T_C in C`` and ``T in A``) is the share of a region's
+volume inside a workspace set, estimated on quadrature points inside the region.
+The points are a low-discrepancy sequence (Roberts' R3 sequence, the 3-D
+generalised golden ratio) in the unit cube, mapped into the shape by a
+volume-preserving map (box: affine; cylinder: r = R sqrt(u); ball: r = R u^(1/3),
+cos(polar) = 1 - 2v), so they depend on the region's geometry alone: not on its
+name, its place in the file or a random seed (renaming a region never changes an
+answer). Every prefix of the sequence is itself well spread, so the
+repositioning search screens on the first points. A mesh region takes the
+sequence's points in its oriented bounding box that fall inside the mesh
+(:func:`mesh_contains`, ray parity on a uniform grid of the triangles).
+
+Points are generated in the region's own frame and moved into the wearer frame W
+by the stance, T_WT = T_TW^-1 (docs/architecture.md, "Frames"). Moving the
+wearer only re-transforms the same points.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-import zlib
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +30,7 @@ from srlplan.planner.schema import (BoxShape, CylinderShape, MeshShape, PointsSh
                                     SphereShape, Stance)
 
 SAMPLES_PER_REGION = 2048
-"""Uniform samples per volumetric region (a 99 % threshold resolves 20 samples)."""
+"""Quadrature points per volumetric region (a 99 % threshold resolves 20 of them)."""
 
 
 def stance_matrix(stance: Stance | None, d_xy=(0.0, 0.0), d_yaw_deg: float = 0.0) -> np.ndarray:
@@ -70,6 +77,12 @@ def check_mesh_size(shape: MeshShape, base_dir: Path) -> None:
                          f"{MIN_MESH_EXTENT_M * 1e3:g} mm in every direction")
 
 
+MAX_MESH_BYTES = 64 * 2**20
+"""Largest mesh file read [bytes] (docs/tasks.md, "Limits")."""
+MAX_MESH_FACES = 1_000_000
+"""Most triangles in a mesh region (docs/tasks.md, "Limits")."""
+
+
 def _load_mesh(path: Path):
     """The checked mesh at ``path`` (cached per file version; callers copy before changing)."""
     st = path.stat()
@@ -81,12 +94,18 @@ def _load_mesh_cached(path: str, mtime_ns: int, size: int):
     import trimesh
 
     path = Path(path)
+    if size > MAX_MESH_BYTES:
+        raise ValueError(f"mesh {path} is {size / 2**20:.1f} MiB; srlplan reads mesh files up "
+                         f"to {MAX_MESH_BYTES // 2**20} MiB (simplify it)")
     try:
         mesh = trimesh.load(str(path), force="mesh")
     except Exception as exc:  # noqa: BLE001 - any loader failure is bad user input
         raise ValueError(f"cannot read mesh {path}: {type(exc).__name__}: {exc}") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError(f"mesh {path} holds no triangles")
+    if len(mesh.faces) > MAX_MESH_FACES:
+        raise ValueError(f"mesh {path} has {len(mesh.faces):,} triangles; a mesh region may "
+                         f"have up to {MAX_MESH_FACES:,} (simplify it)")
     if not mesh.is_watertight:
         raise ValueError(f"mesh {path} is not watertight (open edges); a region needs a "
                          "closed surface to have a volume")
@@ -116,61 +135,175 @@ def _axis_frame(axis) -> np.ndarray:
 
 
 MESH_CANDIDATES = 1 << 21
-"""Most candidate points tried when rejection-sampling a mesh region (~2 s of trimesh
-inside tests)."""
+"""Most candidate points tried when filling a mesh region with quadrature points."""
+
+_R3_PHI = 1.2207440845057596
+"""The 3-D golden ratio: the real root of x^4 = x + 1 (Roberts, 2018)."""
+_R3_ALPHA = np.array([1.0 / _R3_PHI, 1.0 / _R3_PHI ** 2, 1.0 / _R3_PHI ** 3])
 
 
-def _sample_mesh(mesh, name: str, rng: np.random.Generator, n: int) -> np.ndarray:
-    """Rejection sampling in the mesh's oriented bounding box (a thin slanted rod fills
-    ~80 % of it and 0.006 % of its axis-aligned box: that took minutes). Raises
-    ValueError when MESH_CANDIDATES candidates gave no point inside."""
+def unit_cube_points(n: int, start: int = 0) -> np.ndarray:
+    """Points ``start .. start+n-1`` of the R3 low-discrepancy sequence in [0, 1)^3, (n,3).
+
+    x_k = frac(0.5 + k alpha), alpha = (1/phi, 1/phi^2, 1/phi^3) with phi^4 = phi + 1:
+    deterministic, no seed, and every prefix is evenly spread."""
+    k = np.arange(start, start + n, dtype=float)[:, None]
+    return np.mod(0.5 + k * _R3_ALPHA[None, :], 1.0)
+
+
+# ------------------------------------------------------- mesh containment ----
+_RAY_FRAMES_RPY_DEG = ((17.3, 41.9, 8.1), (63.7, -28.4, 113.2), (-36.1, 77.5, -151.9))
+"""Three generic ray directions (the +z axes of these rotations) for the parity vote: a
+ray that grazes an edge or vertex exactly is a measure-zero event for each."""
+_MAX_PAIRS = 1 << 21
+
+
+class MeshIndex:
+    """Inside test for a closed triangle mesh that scales with the number of triangles.
+
+    For each of three generic directions the mesh is rotated so the ray runs along +z,
+    the triangles are binned once on a uniform grid of their xy bounding boxes, and a
+    point is tested only against the triangles of its cell: a crossing is a triangle
+    whose xy projection holds the point (strict edge tests) above it. Odd crossings =
+    inside; the three directions vote (a point exactly on a shared edge for one
+    direction cannot flip the answer). Linear in points x triangles-per-cell, vectorised.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        tri = np.asarray(vertices, dtype=float)[np.asarray(faces)]     # (F,3,3)
+        self._dirs = []
+        for rpy in _RAY_FRAMES_RPY_DEG:
+            Q = rpy_matrix(rpy).T        # world -> ray frame
+            t = tri @ Q.T
+            self._dirs.append((Q, t, *self._bin(t)))
+
+    @staticmethod
+    def _bin(t: np.ndarray):
+        lo, hi = t[:, :, :2].min(axis=(0, 1)), t[:, :, :2].max(axis=(0, 1))
+        span = np.maximum(hi - lo, 1e-12)
+        F = len(t)
+        G = int(np.clip(np.sqrt(F), 1, 512))
+        while True:
+            tlo = np.floor((t[:, :, :2].min(axis=1) - lo) / span * G).clip(0, G - 1).astype(np.int64)
+            thi = np.floor((t[:, :, :2].max(axis=1) - lo) / span * G).clip(0, G - 1).astype(np.int64)
+            wx, wy = thi[:, 0] - tlo[:, 0] + 1, thi[:, 1] - tlo[:, 1] + 1
+            k = wx * wy
+            if k.sum() <= 8 * _MAX_PAIRS or G == 1:
+                break
+            G = max(1, G // 2)
+        tri_id = np.repeat(np.arange(F), k)
+        local = np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
+        cx = tlo[tri_id, 0] + local % wx[tri_id]
+        cy = tlo[tri_id, 1] + local // wx[tri_id]
+        cell = cx * G + cy
+        order = np.argsort(cell, kind="stable")
+        cell, tri_id = cell[order], tri_id[order]
+        cells = np.arange(G * G)
+        return lo, span, G, tri_id, np.searchsorted(cell, cells), np.searchsorted(cell, cells,
+                                                                                 side="right")
+
+    def contains(self, pts: np.ndarray) -> np.ndarray:
+        """Inside test for points (N,3) in the mesh's frame -> bool (N,)."""
+        pts = np.asarray(pts, dtype=float).reshape(-1, 3)
+        votes = np.zeros(len(pts), dtype=np.int8)
+        for Q, t, lo, span, G, tri_id, starts, ends in self._dirs:
+            p = pts @ Q.T
+            votes += self._parity(p, t, lo, span, G, tri_id, starts, ends)
+        return votes >= 2
+
+    @staticmethod
+    def _parity(p, t, lo, span, G, tri_id, starts, ends) -> np.ndarray:
+        N = len(p)
+        uv = (p[:, :2] - lo) / span * G
+        inside_box = np.all((uv >= 0) & (uv < G), axis=1)
+        c = np.floor(uv.clip(0, G - 1)).astype(np.int64)
+        cell = c[:, 0] * G + c[:, 1]
+        m = np.where(inside_box, ends[cell] - starts[cell], 0)
+        crossings = np.zeros(N, dtype=np.int64)
+        # chunks of points whose point-triangle pairs stay within _MAX_PAIRS (memory bound)
+        csum = np.cumsum(m)
+        total = int(csum[-1]) if N else 0
+        cuts = np.searchsorted(csum, np.arange(1, total // _MAX_PAIRS + 1) * _MAX_PAIRS,
+                               side="right")
+        edges = np.unique(np.concatenate([[0], cuts, [N]]).astype(np.int64))
+        for lo_i, hi_i in zip(edges[:-1], edges[1:]):
+            mm = m[lo_i:hi_i]
+            pid = np.repeat(np.arange(lo_i, hi_i), mm)
+            if len(pid) == 0:
+                continue
+            off = np.arange(len(pid)) - np.repeat(np.cumsum(mm) - mm, mm)
+            tid = tri_id[starts[cell[pid]] + off]
+            A, B, C, P = t[tid, 0], t[tid, 1], t[tid, 2], p[pid]
+            d = _cross2(B - A, C - A)
+            la, lb, lc = _cross2(C - B, P - B), _cross2(A - C, P - C), _cross2(B - A, P - A)
+            s = np.sign(d)
+            hit = (s != 0) & (la * s > 0) & (lb * s > 0) & (lc * s > 0)
+            z = (la * A[:, 2] + lb * B[:, 2] + lc * C[:, 2]) / np.where(d == 0, 1.0, d)
+            hit &= z > P[:, 2]
+            crossings += np.bincount(pid[hit], minlength=N)
+        return (crossings % 2).astype(np.int8)
+
+
+def _cross2(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+
+
+def mesh_contains(mesh, pts: np.ndarray) -> np.ndarray:
+    """Inside test of points (N,3) for a closed trimesh mesh (:class:`MeshIndex`)."""
+    return MeshIndex(mesh.vertices, mesh.faces).contains(pts)
+
+
+def _sample_mesh(mesh, name: str, n: int) -> np.ndarray:
+    """The first ``n`` points of the R3 sequence in the mesh's oriented bounding box that
+    lie inside the mesh (a thin slanted rod fills ~80 % of its oriented box and 0.006 %
+    of its axis-aligned one). Raises ValueError when MESH_CANDIDATES candidates gave no
+    point inside."""
     box = mesh.bounding_box_oriented.primitive
     ext, T = np.asarray(box.extents, dtype=float), np.asarray(box.transform, dtype=float)
     fill = max(mesh.volume / float(np.prod(ext)), 1e-3)
+    index = MeshIndex(mesh.vertices, mesh.faces)
     out: list[np.ndarray] = []
     got = tried = 0
     while got < n and tried < MESH_CANDIDATES:
         m = min(int(1.3 * (n - got) / fill) + 16, MESH_CANDIDATES - tried)
-        cand = apply(T, (rng.random((m, 3)) - 0.5) * ext)
-        keep = cand[mesh.contains(cand)]
+        cand = apply(T, (unit_cube_points(m, tried) - 0.5) * ext)
+        keep = cand[index.contains(cand)]
         out.append(keep)
         got += len(keep)
         tried += m
     pts = np.concatenate(out)[:n]
     if len(pts) == 0:
-        raise ValueError(f"mesh {name}: no sample fell inside (degenerate mesh)")
+        raise ValueError(f"mesh {name}: no quadrature point fell inside (degenerate mesh)")
     return pts
 
 
-def region_seed(region: Region) -> int:
-    return zlib.crc32(region.name.encode("utf-8"))
-
-
 def sample_region(region: Region, base_dir: Path, n: int = SAMPLES_PER_REGION) -> np.ndarray:
-    """Uniform points inside the region, in the region's own frame, (N,3).
+    """Quadrature points inside the region, in the region's own frame, (N,3).
 
-    Points regions return their points as given.
+    Deterministic and a function of the shape alone (module docstring). Points regions
+    return their points as given.
     """
     shape = region.shape
-    rng = np.random.default_rng(region_seed(region))
     if isinstance(shape, PointsShape):
         return np.asarray(shape.points_m, dtype=float).reshape(-1, 3)
+    if isinstance(shape, MeshShape):
+        return _sample_mesh(mesh_in_frame(shape, base_dir), shape.file, n)
+    u = unit_cube_points(n)
     if isinstance(shape, BoxShape):
-        local = (rng.random((n, 3)) - 0.5) * np.asarray(shape.size_m)
+        local = (u - 0.5) * np.asarray(shape.size_m)
         return local @ rpy_matrix(shape.rpy_deg).T + np.asarray(shape.center_m)
     if isinstance(shape, SphereShape):
-        d = rng.normal(size=(n, 3))
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        r = shape.radius_m * rng.random(n) ** (1.0 / 3.0)
+        r = shape.radius_m * np.cbrt(u[:, 0])
+        cz = 1.0 - 2.0 * u[:, 1]
+        sz = np.sqrt(np.maximum(0.0, 1.0 - cz ** 2))
+        a = 2 * np.pi * u[:, 2]
+        d = np.column_stack([sz * np.cos(a), sz * np.sin(a), cz])
         return d * r[:, None] + np.asarray(shape.center_m)
     if isinstance(shape, CylinderShape):
-        u = rng.random((n, 3))
         r = shape.radius_m * np.sqrt(u[:, 0])
         a = 2 * np.pi * u[:, 1]
         local = np.column_stack([r * np.cos(a), r * np.sin(a), (u[:, 2] - 0.5) * shape.height_m])
         return local @ _axis_frame(shape.axis).T + np.asarray(shape.center_m)
-    if isinstance(shape, MeshShape):
-        return _sample_mesh(mesh_in_frame(shape, base_dir), shape.file, rng, n)
     raise TypeError(f"unknown shape {type(shape).__name__}")
 
 
