@@ -17,10 +17,11 @@ TASKS = Path(__file__).resolve().parents[1] / "tasks"
 
 # the documented --json object (docs/tasks.md, srlplan/cli/solve.py), exactly
 TOP_KEYS = {"task", "chosen", "candidates", "suggestions"}
-CHOSEN_KEYS = {"placement", "n", "modules", "autonomy", "rule"}
+CHOSEN_KEYS = {"placement", "n", "modules", "autonomy", "rule", "borderline"}
 CANDIDATE_KEYS = {"placement", "n", "modules", "feasible", "coverage_TC_in_C",
-                  "coverage_T_in_A", "coverage_TNC_in_R", "payload_capacity_kg",
-                  "payload_margin_kg", "w_C", "w_EV", "w_ENV"}
+                  "coverage_T_in_A", "coverage_TNC_in_R", "coverage_TNC_in_ENV",
+                  "payload_capacity_kg", "payload_margin_kg", "w_C", "w_EV", "w_ENV",
+                  "borderline"}
 DAY_KEYS = {"day", "cost", "infeasible_tasks", "steps", "tasks"}
 STEP_KEYS = {"task", "placement", "n", "modules", "autonomy", "rule", "placement_changed",
              "modules_removed", "modules_added"}

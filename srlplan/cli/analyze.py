@@ -58,20 +58,45 @@ def parse_placements(text: str, body) -> list[str]:
     return names
 
 
-def _table(result) -> None:
-    from rich.console import Console
-    from rich.table import Table
+_VOLUMES = ("H", "R", "C", "E_V", "E_NV")
+_RATIOS = ("r_e", "r_ev", "r_c", "w_C", "w_EV", "w_ENV")
 
-    t = Table(title=f"Augmentation analysis: body {result.body}, method {result.method}")
-    for col in ("placement", "n", "|H| m3", "|R| m3", "|C| m3", "|E_V| m3", "|E_NV| m3",
-                "r_e", "r_ev", "r_c", "w_C", "w_EV", "w_ENV", "rel.err"):
-        t.add_column(col, justify="right" if col != "placement" else "left")
-    for r in result.rows:
-        v = r["volumes"]
-        t.add_row(r["placement"], str(r["n"]), *(f"{v[k]:.4g}" for k in ("H", "R", "C", "E_V", "E_NV")),
-                  *(f"{r[k]:.3f}" for k in ("r_e", "r_ev", "r_c", "w_C", "w_EV", "w_ENV")),
-                  f"{r['rel_error']:.1%}")
-    Console(soft_wrap=False, width=200).print(t)
+
+def _table(result) -> None:
+    """The table at the console's width: one table of volumes and ratios when it fits,
+    else a table of volumes above a table of ratios (``--json`` has everything)."""
+    from rich.table import Table
+    from rich.text import Text
+
+    from srlplan.cli.tables import fits, stdout_console
+    from srlplan.errors import printable
+
+    console = stdout_console()
+    title = printable(f"Augmentation analysis: body {result.body}, method {result.method}")
+
+    def build(heading: str, vols: bool, ratios: bool) -> Table:
+        t = Table(title=Text(heading), title_justify="left")
+        cols = ["placement", "n"] + ([f"|{k}| m3" for k in _VOLUMES] if vols else []) \
+            + (list(_RATIOS) + ["rel.err"] if ratios else [])
+        for col in cols:
+            t.add_column(col, justify="right" if col != "placement" else "left",
+                         no_wrap=col != "placement")
+        for r in result.rows:
+            v = r["volumes"]
+            cells = [printable(r["placement"]), str(r["n"])]
+            if vols:
+                cells += [f"{v[k]:.4g}" for k in _VOLUMES]
+            if ratios:
+                cells += [f"{r[k]:.3f}" for k in _RATIOS] + [f"{r['rel_error']:.1%}"]
+            t.add_row(*(Text(c) for c in cells))
+        return t
+
+    full = build(title, True, True)
+    if fits(console, full):
+        console.print(full)
+        return
+    console.print(build(f"{title}: volumes", True, False))
+    console.print(build(f"{title}: ratios (Eq. 1-3)", False, True))
 
 
 @app.command("analyze")

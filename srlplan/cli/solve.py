@@ -6,11 +6,15 @@ one (``--day`` insists on it). Exit codes: 0 plan found, 1 no feasible plan
 
 ``--json`` prints exactly one object on stdout::
 
-    {"task", "chosen": {"placement", "n", "modules", "autonomy", "rule"} | null,
+    {"task", "chosen": {"placement", "n", "modules", "autonomy", "rule", "borderline"} | null,
      "candidates": [{"placement", "n", "modules", "feasible", "coverage_TC_in_C",
-                     "coverage_T_in_A", "coverage_TNC_in_R", "payload_capacity_kg",
-                     "payload_margin_kg", "w_C", "w_EV", "w_ENV"}],
+                     "coverage_T_in_A", "coverage_TNC_in_R", "coverage_TNC_in_ENV",
+                     "payload_capacity_kg", "payload_margin_kg", "w_C", "w_EV", "w_ENV",
+                     "borderline": [condition, ...]}],
      "suggestions": [str]}
+
+(``borderline`` lists the conditions whose coverage lies within
+``srlplan.planner.regions.BORDERLINE_BAND`` of the tolerance.)
 
 (``coverage_TC_in_C`` is null for a task without collaborative regions,
 ``coverage_TNC_in_R`` for one without non-collaborative regions; candidates are
@@ -28,6 +32,8 @@ from typing import Optional
 import typer
 
 from srlplan.cli.main import app
+from srlplan.cli.tables import fit_table, stdout_console as _console
+from srlplan.errors import printable
 
 
 MAX_ROWS = 12
@@ -36,15 +42,6 @@ MAX_ROWS = 12
 
 def _pct(v: float | None) -> str:
     return "-" if v is None else f"{100 * v:.1f}%"
-
-
-def _console():
-    import sys
-
-    from rich.console import Console
-
-    # a pipe or file gets a fixed width wide enough for the table
-    return Console() if sys.stdout.isatty() else Console(width=120)
 
 
 def _write(out: Path, fn) -> None:
@@ -71,68 +68,145 @@ def _with_status(fn, quiet: bool):
         return fn()
 
 
-def _print_solution(sol, explain: bool, console) -> None:
+# Candidate table columns: (header, justify, cell(c, rank, chosen) -> str, drop order).
+# A narrow terminal drops the columns with the lowest drop order first (None: never);
+# if even the kept ones do not fit, every candidate becomes a stacked block of lines.
+def _ok(c) -> str:
+    return ("yes" if c.feasible else "no") + ("*" if c.borderline else "")
+
+
+_SOLVE_COLUMNS = (
+    ("#", "right", lambda c, rank: str(rank) if c.feasible else "", None),
+    ("placement", "left", lambda c, rank: c.placement, None),
+    ("n", "right", lambda c, rank: str(c.n), None),
+    ("stack", "left", lambda c, rank: "".join(m[:1].upper() for m in c.modules), 4),
+    ("TC in C", "right", lambda c, rank: _pct(c.coverage_TC_in_C), None),
+    ("TNC in R", "right", lambda c, rank: _pct(c.coverage_TNC_in_R), None),
+    ("T in A", "right", lambda c, rank: _pct(c.coverage_T_in_A), None),
+    ("cap kg", "right", lambda c, rank: f"{c.payload_capacity_kg:.2f}", 3),
+    ("margin", "right", lambda c, rank: f"{c.payload_margin_kg:+.2f}", None),
+    ("w_C/w_EV/w_ENV", "center", lambda c, rank: f"{c.w_C:.2f}/{c.w_EV:.2f}/{c.w_ENV:.2f}", 1),
+    ("ok", "center", lambda c, rank: _ok(c), None),
+    ("autonomy", "left", lambda c, rank: c.choice.autonomy if c.choice else "", 2),
+)
+
+
+def _candidate_table(sol, shown, console):
     from rich import box
-    from rich.markup import escape
-    from rich.panel import Panel
     from rich.table import Table
+    from rich.text import Text
 
     spec = sol.task.spec
     tol = spec.constraints.coverage_tolerance
-    table = Table(title=escape(f"srlplan solve: {spec.name}: T_C in C, T in A (Eq. 4), arm "
-                               f"reaches T_NC; coverage >= {tol:.0%}"),
-                  title_justify="left", box=box.SIMPLE_HEAD, padding=(0, 1), pad_edge=False)
-    for col, just in (("#", "right"), ("placement", "left"), ("n", "right"),
-                      ("stack", "left"), ("TC in C", "right"), ("TNC in R", "right"),
-                      ("T in A", "right"), ("cap kg", "right"), ("margin", "right"),
-                      ("w_C/w_EV/w_ENV", "center"), ("ok", "center"), ("autonomy", "left")):
-        table.add_column(col, justify=just, no_wrap=True)
-    shown = sol.candidates if explain else sol.candidates[:MAX_ROWS]
+    ranks, rank = [], 0
+    for c in shown:
+        rank += c.feasible
+        ranks.append(rank)
+
+    def build(cols):
+        table = Table(title=Text(printable(f"srlplan solve: {spec.name}: T_C in C, T in A "
+                                           f"(Eq. 4), arm reaches T_NC; coverage >= {tol:.0%}")),
+                      title_justify="left", box=box.SIMPLE_HEAD, padding=(0, 1), pad_edge=False)
+        for head, just, _, _ in cols:
+            table.add_column(head, justify=just, no_wrap=True)
+        for c, r in zip(shown, ranks):
+            style = "bold" if c is sol.chosen else ("green" if c.feasible else None)
+            table.add_row(*(Text(printable(cell(c, r))) for _, _, cell, _ in cols), style=style)
+        return table
+
+    return fit_table(console, build, _SOLVE_COLUMNS)
+
+
+def _stacked(sol, shown, console) -> None:
+    """One block of lines per candidate, for terminals too narrow for the table."""
+    from rich.text import Text
+
+    spec = sol.task.spec
+    console.print(Text(printable(f"srlplan solve: {spec.name} (coverage >= "
+                                 f"{spec.constraints.coverage_tolerance:.0%})"), style="bold"))
     rank = 0
     for c in shown:
-        if c.feasible:
-            rank += 1
-        mark = "[green]yes[/green]" if c.feasible else "[red]no[/red]"
-        style = "bold" if c is sol.chosen else None
-        table.add_row(str(rank) if c.feasible else "", c.placement, str(c.n),
-                      "".join(m[0].upper() for m in c.modules),
-                      _pct(c.coverage_TC_in_C), _pct(c.coverage_TNC_in_R),
-                      _pct(c.coverage_T_in_A), f"{c.payload_capacity_kg:.2f}",
-                      f"{c.payload_margin_kg:+.2f}",
-                      f"{c.w_C:.2f}/{c.w_EV:.2f}/{c.w_ENV:.2f}", mark,
-                      c.choice.autonomy if c.choice else "", style=style)
-    console.print(table)
+        rank += c.feasible
+        head = f"{rank}. " if c.feasible else "-  "
+        console.print(Text(printable(f"{head}{c.label()}: {_ok(c)}"),
+                           style="bold" if c is sol.chosen else None))
+        console.print(Text(printable(
+            f"   TC in C {_pct(c.coverage_TC_in_C)}, TNC in R {_pct(c.coverage_TNC_in_R)}, "
+            f"T in A {_pct(c.coverage_T_in_A)}; cap {c.payload_capacity_kg:.2f} kg, margin "
+            f"{c.payload_margin_kg:+.2f} kg; w {c.w_C:.2f}/{c.w_EV:.2f}/{c.w_ENV:.2f}"
+            + (f"; {c.choice.autonomy}" if c.choice else ""))))
+
+
+def _lines(parts) -> object:
+    """Rich Text from (text, style) parts; user strings are never read as markup."""
+    from rich.text import Text
+
+    out = Text()
+    for i, (line, style) in enumerate(parts):
+        if i:
+            out.append("\n")
+        out.append(printable(line, 2000), style=style)
+    return out
+
+
+def _print_solution(sol, explain: bool, console) -> None:
+    from rich.panel import Panel
+    from rich.text import Text
+
+    from srlplan.planner.regions import BORDERLINE_BAND
+
+    spec = sol.task.spec
+    tol = spec.constraints.coverage_tolerance
+    shown = sol.candidates if explain else sol.candidates[:MAX_ROWS]
+    table, dropped = _candidate_table(sol, shown, console)
+    if table is None:
+        _stacked(sol, shown, console)
+    else:
+        console.print(table)
     hidden = len(sol.candidates) - len(shown)
-    console.print(("" if not hidden else f"({hidden} more infeasible candidates: --explain) ")
-                  + "stack: S strong (1.4 N m), L lightweight (0.52 N m), base first; cap: "
-                  "straight-beam payload capacity (Tab. S1 fit)", style="dim")
+    notes = []
+    if hidden:
+        notes.append(f"({hidden} more infeasible candidates: --explain)")
+    if dropped and table is not None:
+        notes.append(f"(columns left out at this width: {', '.join(dropped)}; --json has all)")
+    notes.append("stack: S strong (1.4 N m), L lightweight (0.52 N m), base first; cap: "
+                 "straight-beam payload capacity (Tab. S1 fit)")
+    if any(c.borderline for c in shown):
+        notes.append(f"*: borderline, a coverage within {100 * BORDERLINE_BAND:.0f} percentage "
+                     f"point of the {tol:.0%} threshold (the answer could change with a "
+                     "centimetre's change; docs/tasks.md)")
+    console.print(Text(" ".join(notes), style="dim"))
     c = sol.chosen
     if c is None:
-        lines = ["[bold red]No feasible configuration.[/bold red]"]
-        lines += [f"  - {escape(d)}" for d in sol.diagnosis]
+        parts = [("No feasible configuration.", "bold red")]
+        parts += [(f"  - {d}", None) for d in sol.diagnosis]
         if sol.suggestions:
-            lines.append("[bold]Suggestions:[/bold]")
-            lines += [f"  - {escape(s)}" for s in sol.suggestions]
-        console.print(Panel("\n".join(lines), title="result", expand=False))
+            parts.append(("Suggestions:", "bold"))
+            parts += [(f"  - {s}", None) for s in sol.suggestions]
+        console.print(Panel(_lines(parts), title="result", expand=False))
     else:
-        reasons = [
-            f"[bold green]Wear the arm on the {escape(c.placement)} with n = {c.n} modules "
-            f"({escape(', '.join(c.modules))}), {c.choice.autonomy} control.[/bold green]",
-            "  - feasible: T in A " + _pct(c.coverage_T_in_A)
-            + ("" if c.coverage_TC_in_C is None else f", T_C in C {_pct(c.coverage_TC_in_C)}")
-            + ("" if c.coverage_TNC_in_R is None else f", T_NC in R {_pct(c.coverage_TNC_in_R)}")
-            + f"; payload {c.payload_required_kg:.2f} kg of {c.payload_capacity_kg:.2f} kg",
-            f"  - autonomy rule: {escape(c.choice.rule)}",
-            f"    ({escape(c.choice.reason)})",
-            f"  - ranked first of {sum(x.feasible for x in sol.candidates)} feasible: "
-            + escape(_why_first(sol)),
+        parts = [
+            (f"Wear the arm on the {c.placement} with n = {c.n} modules "
+             f"({', '.join(c.modules)}), {c.choice.autonomy} control.", "bold green"),
+            ("  - feasible: T in A " + _pct(c.coverage_T_in_A)
+             + ("" if c.coverage_TC_in_C is None else f", T_C in C {_pct(c.coverage_TC_in_C)}")
+             + ("" if c.coverage_TNC_in_R is None else f", T_NC in R {_pct(c.coverage_TNC_in_R)}")
+             + f"; payload {c.payload_required_kg:.2f} kg of {c.payload_capacity_kg:.2f} kg", None),
+            (f"  - autonomy rule: {c.choice.rule}", None),
+            (f"    ({c.choice.reason})", None),
+            (f"  - ranked first of {sum(x.feasible for x in sol.candidates)} feasible: "
+             + _why_first(sol), None),
         ]
+        if c.borderline:
+            parts.append((f"  - borderline: {', '.join(c.borderline)} within "
+                          f"{100 * BORDERLINE_BAND:.0f} percentage point of the {tol:.0%} "
+                          "threshold; check the task's dimensions", "yellow"))
         fewer = [x for x in sol.candidates if not x.feasible and x.n < c.n]
         if fewer:
             best = fewer[0]
-            reasons.append("  - fewer modules do not suffice: best is "
-                           + escape(f"{best.label()}: " + "; ".join(best.failures)))
-        console.print(Panel("\n".join(reasons), title="plan", expand=False))
+            parts.append(("  - fewer modules do not suffice: best is "
+                          f"{best.label()}: " + "; ".join(best.failures), None))
+        console.print(Panel(_lines(parts), title="plan", expand=False))
     if explain:
         _explain(sol, console)
 
@@ -155,52 +229,89 @@ def _why_first(sol) -> str:
     return f"w_max {c.w_max:.2f} vs {nxt.w_max:.2f} for {nxt.label()}"
 
 
+_REGION_COLUMNS = (
+    ("region", lambda r, pr: r.name, None),
+    ("kind", lambda r, pr: r.kind, 2),
+    ("frame", lambda r, pr: r.frame, 1),
+    ("payload kg", lambda r, pr: f"{r.payload_kg:.2f}", 3),
+    ("in C", lambda r, pr: _pct(pr["C"]), None),
+    ("in R", lambda r, pr: _pct(pr["R"]), None),
+    ("in A", lambda r, pr: _pct(pr["A"]), None),
+    ("in E_NV", lambda r, pr: _pct(pr["E_NV"]), None),
+    ("in H", lambda r, pr: _pct(pr["H"]), 4),
+)
+
+
 def _explain(sol, console) -> None:
     from rich.table import Table
-
-    from rich.markup import escape
+    from rich.text import Text
 
     from srlplan.modules.payload import tab_s1_comparison
+    from srlplan.planner.regions import BORDERLINE_BAND
 
     spec = sol.task.spec
     show = sol.chosen or (sol.candidates[0] if sol.candidates else None)
     if show is not None:
-        t = Table(title=escape(f"per-region coverage, {show.label()}"), title_justify="left")
-        for col in ("region", "kind", "frame", "payload kg", "in C", "in R", "in A", "in E_NV",
-                    "in H"):
-            t.add_column(col)
-        for r in spec.regions:
-            pr = show.per_region[r.name]
-            t.add_row(r.name, r.kind, r.frame, f"{r.payload_kg:.2f}", _pct(pr["C"]),
-                      _pct(pr["R"]), _pct(pr["A"]), _pct(pr["E_NV"]), _pct(pr["H"]))
-        console.print(t)
-    console.print("[bold]infeasible candidates[/bold]")
+        def build(cols):
+            t = Table(title=Text(printable(f"per-region coverage, {show.label()}")),
+                      title_justify="left")
+            for head, _, _ in cols:
+                t.add_column(head, no_wrap=head != "region")
+            for r in spec.regions:
+                pr = show.per_region[r.name]
+                t.add_row(*(Text(printable(cell(r, pr))) for _, cell, _ in cols))
+            return t
+
+        t, _ = fit_table(console, build, _REGION_COLUMNS)
+        if t is None:
+            for r in spec.regions:
+                pr = show.per_region[r.name]
+                console.print(Text(printable(
+                    f"{r.name} ({r.kind}, {r.frame}, {r.payload_kg:.2f} kg): " + ", ".join(
+                        f"in {k} {_pct(pr[k])}" for k in ("C", "R", "A", "E_NV", "H")))))
+        else:
+            console.print(t)
+    console.print(Text("infeasible candidates", style="bold"))
     for c in sol.candidates:
         if not c.feasible:
-            console.print(escape(f"  {c.label()}: " + "; ".join(c.failures)))
-    console.print("[bold]ranking[/bold]: " + escape(
-        f"cost (weights {spec.preferences.weights.model_dump()}), then larger payload margin, "
-        "lighter arm, more T_NC outside H, larger w_max"))
+            console.print(Text(printable(f"  {c.label()}: " + "; ".join(c.failures), 4000)))
+    border = [c for c in sol.candidates if c.borderline]
+    console.print(_lines([("borderline", "bold")] + (
+        [(f"  {c.label()}: {', '.join(c.borderline)} within {100 * BORDERLINE_BAND:.0f} "
+          "percentage point of the threshold", None) for c in border]
+        or [("  none (no coverage within "
+             f"{100 * BORDERLINE_BAND:.0f} percentage point of the threshold)", None)])))
+    console.print(_lines([("ranking", "bold"), (
+        f"  cost (weights {spec.preferences.weights.model_dump()}), then larger payload "
+        "margin, lighter arm, more T_NC outside H, larger w_max", None)]))
     rows = ", ".join(f"{'+'.join(s)}: {kg:.2f} kg measured / {m:.2f} kg model ({e:+.0%})"
                      for s, kg, m, e in tab_s1_comparison())
-    console.print(f"[bold]payload model vs Tab. S1[/bold]: {escape(rows)}")
+    console.print(_lines([("payload model vs Tab. S1", "bold"), (f"  {rows}", None)]))
+
+
+_DAY_COLUMNS = (
+    ("#", lambda i, s, ch: str(i), None),
+    ("task", lambda i, s, ch: s.task, None),
+    ("placement", lambda i, s, ch: s.candidate.placement, None),
+    ("n", lambda i, s, ch: str(s.candidate.n), None),
+    ("modules", lambda i, s, ch: ", ".join(s.candidate.modules), 1),
+    ("autonomy", lambda i, s, ch: s.candidate.choice.autonomy, None),
+    ("change", lambda i, s, ch: ch, 2),
+)
 
 
 def _print_day(dp, sols, console) -> None:
-    from rich.markup import escape
     from rich.table import Table
+    from rich.text import Text
 
     if dp.infeasible:
-        console.print("[bold red]" + escape(f"Day '{dp.name}': no feasible configuration for "
-                                            f"{', '.join(dp.infeasible)}") + "[/bold red]")
+        console.print(Text(printable(f"Day '{dp.name}': no feasible configuration for "
+                                     f"{', '.join(dp.infeasible)}"), style="bold red"))
         for s in sols:
             if s.chosen is None:
                 _print_solution(s, False, console)
         return
-    t = Table(title=escape(f"day plan: {dp.name} (reconfiguration cost {dp.cost:g})"),
-              title_justify="left")
-    for col in ("#", "task", "placement", "n", "modules", "autonomy", "change"):
-        t.add_column(col)
+    changes = []
     for i, s in enumerate(dp.steps, 1):
         ch = []
         if i > 1 and s.placement_changed:
@@ -209,10 +320,26 @@ def _print_day(dp, sols, console) -> None:
             ch.append(f"-{s.removed}")
         if i > 1 and s.added:
             ch.append(f"+{s.added}")
-        t.add_row(str(i), s.task, s.candidate.placement, str(s.candidate.n),
-                  ", ".join(s.candidate.modules), s.candidate.choice.autonomy,
-                  " ".join(ch) if i > 1 else "set up")
-    console.print(t)
+        changes.append(" ".join(ch) if i > 1 else "set up")
+
+    def build(cols):
+        t = Table(title=Text(printable(f"day plan: {dp.name} (reconfiguration cost "
+                                       f"{dp.cost:g})")), title_justify="left")
+        for head, _, _ in cols:
+            t.add_column(head, no_wrap=head != "task")
+        for i, (s, ch) in enumerate(zip(dp.steps, changes), 1):
+            t.add_row(*(Text(printable(cell(i, s, ch))) for _, cell, _ in cols))
+        return t
+
+    t, _ = fit_table(console, build, _DAY_COLUMNS)
+    if t is None:
+        console.print(Text(printable(f"day plan: {dp.name} (reconfiguration cost {dp.cost:g})"),
+                           style="bold"))
+        for i, (s, ch) in enumerate(zip(dp.steps, changes), 1):
+            console.print(Text(printable(
+                f"{i}. {s.task}: {s.candidate.label()}, {s.candidate.choice.autonomy} ({ch})")))
+    else:
+        console.print(t)
 
 
 @app.command("solve")
@@ -227,16 +354,15 @@ def solve_command(
     """Choose placement, module stack and level of autonomy for a task (paper Eq. 4)."""
     from srlplan.errors import SrlplanInputError
     from srlplan.io import read_yaml
-    from srlplan.planner.load import is_day_file, load_task_data
+    from srlplan.planner.load import is_day_file, is_plan_file, load_task_data
 
     if out is not None and out.is_dir():
         raise SrlplanInputError("<cli>", "--out", f"{out} is a directory; expected a file path")
     data, root = read_yaml(path)
     if day or is_day_file(data):
-        _solve_day(path, as_json, out)
+        _solve_day(path, as_json, out, (data, root))
         return
-    if isinstance(data, dict) and "srlplan" in data and "regions" not in data \
-            and "tasks" not in data and "chosen" in data:
+    if is_plan_file(data):
         raise SrlplanInputError(str(path), "", "this is a plan file, not a task file")
     from srlplan.planner.solver import solve
 
@@ -249,20 +375,22 @@ def solve_command(
     if as_json:
         typer.echo(json.dumps(sol.to_json()))
     else:
+        from rich.text import Text
+
         console = _console()
         _print_solution(sol, explain, console)
         if out is not None and sol.chosen is not None:
-            console.print(f"plan written to {out}")
+            console.print(Text(printable(f"plan written to {out}")))
     if sol.chosen is None:
         raise typer.Exit(1)
 
 
-def _solve_day(path: Path, as_json: bool, out: Optional[Path]) -> None:
+def _solve_day(path: Path, as_json: bool, out: Optional[Path], parsed) -> None:
     from srlplan.planner.day import plan_day
     from srlplan.planner.load import load_day
     from srlplan.planner.solver import solve
 
-    spec, tasks = load_day(path)
+    spec, tasks = load_day(path, parsed)
     sols = _with_status(lambda: [solve(t) for t in tasks], as_json)
     dp = plan_day(spec, sols)
     for step, sol in zip(dp.steps, sols):

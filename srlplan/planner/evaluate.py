@@ -51,7 +51,8 @@ from srlplan.modules.payload import stack_capacity, worn_mass
 from srlplan.modules.resolve import resolve_modules
 from srlplan.planner.autonomy import AutonomyChoice, select_autonomy
 from srlplan.planner.load import LoadedTask
-from srlplan.planner.regions import SAMPLES_PER_REGION, apply, sample_region, task_to_wearer
+from srlplan.planner.regions import (BORDERLINE_BAND, SAMPLES_PER_REGION, apply, sample_region,
+                                     task_to_wearer)
 from srlplan.workspace import workspace_set
 from srlplan.workspace.sets import eq2_masks, geometry_key
 
@@ -110,6 +111,15 @@ class Candidate:
             gap += -self.payload_margin_kg / max(self.payload_required_kg, 1e-9)
         return gap
 
+    @property
+    def borderline(self) -> list[str]:
+        """Conditions whose coverage lies within BORDERLINE_BAND of the tolerance (below a
+        full 100 %): the quadrature or the workspace grid could flip them (docs/tasks.md)."""
+        vals = (("T_C in C", self.coverage_TC_in_C), ("T in A", self.coverage_T_in_A),
+                ("T_NC in R", self.coverage_TNC_in_R), ("T_NC in E_NV", self.coverage_TNC_in_ENV))
+        return [name for name, v in vals
+                if v is not None and v < 1.0 and abs(v - self.tolerance) < BORDERLINE_BAND]
+
     def label(self) -> str:
         return f"{self.placement} n={self.n} [{', '.join(self.modules)}]"
 
@@ -119,9 +129,11 @@ class Candidate:
                 "coverage_TC_in_C": _r(self.coverage_TC_in_C),
                 "coverage_T_in_A": _r(self.coverage_T_in_A),
                 "coverage_TNC_in_R": _r(self.coverage_TNC_in_R),
+                "coverage_TNC_in_ENV": _r(self.coverage_TNC_in_ENV),
                 "payload_capacity_kg": _r(self.payload_capacity_kg),
                 "payload_margin_kg": _r(self.payload_margin_kg),
-                "w_C": _r(self.w_C), "w_EV": _r(self.w_EV), "w_ENV": _r(self.w_ENV)}
+                "w_C": _r(self.w_C), "w_EV": _r(self.w_EV), "w_ENV": _r(self.w_ENV),
+                "borderline": self.borderline}
 
 
 def _r(v: float | None, nd: int = 4) -> float | None:

@@ -32,6 +32,12 @@ from srlplan.planner.schema import (BoxShape, CylinderShape, MeshShape, PointsSh
 SAMPLES_PER_REGION = 2048
 """Quadrature points per volumetric region (a 99 % threshold resolves 20 of them)."""
 
+BORDERLINE_BAND = 0.01
+"""A coverage within this of the tolerance is flagged *borderline* (docs/tasks.md). The
+quadrature's error against 65,536 points, over regions cut by a workspace boundary, is at
+most ~1 percentage point (benchmarks/coverage_quadrature.py); the workspace grid itself
+is resolved to a voxel, so such an answer can flip with a centimetre's change."""
+
 
 def stance_matrix(stance: Stance | None, d_xy=(0.0, 0.0), d_yaw_deg: float = 0.0) -> np.ndarray:
     """T_TW: the wearer frame in the task frame, optionally moved by (d_xy, d_yaw)."""

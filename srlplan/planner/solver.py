@@ -34,7 +34,8 @@ class Solution:
         if self.chosen is not None:
             c = self.chosen
             chosen = {"placement": c.placement, "n": c.n, "modules": list(c.modules),
-                      "autonomy": c.choice.autonomy, "rule": c.choice.rule}
+                      "autonomy": c.choice.autonomy, "rule": c.choice.rule,
+                      "borderline": c.borderline}
         return {"task": self.task.spec.name, "chosen": chosen,
                 "candidates": [c.to_json() for c in self.candidates],
                 "suggestions": list(self.suggestions)}
