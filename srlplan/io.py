@@ -26,14 +26,14 @@ M = TypeVar("M", bound=BaseModel)
 # any work proportional to its expanded size: the byte limit bounds parsing, the node,
 # depth and alias limits bound what the parsed node graph would expand to (a 700-byte
 # alias bomb expands to billions of nodes; the parser itself keeps it as a small graph).
-MAX_YAML_BYTES = 16 * 2**20
-"""Largest YAML file read [bytes] (16 MiB: ~400k three-number points, parsed in ~12 s)."""
-MAX_YAML_NODES = 2_000_000
+MAX_YAML_BYTES = 8 * 2**20
+"""Largest YAML file read [bytes] (8 MiB: ~200k three-number points, ~6 s to parse)."""
+MAX_YAML_NODES = 1_000_000
 """Most YAML nodes (scalars, sequences, mappings) of the document with every alias expanded."""
 MAX_YAML_DEPTH = 64
 """Deepest nesting of sequences and mappings (with aliases expanded)."""
 MAX_YAML_ALIASES = 1000
-"""Most alias uses (``*name``) in one document."""
+"""Most alias uses (``*name``) of sequences and mappings in one document."""
 
 
 class _UniqueKeyLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml: ~10x faster
@@ -74,62 +74,71 @@ def _line_of(root: yaml.Node | None, loc: tuple[Any, ...]) -> int | None:
     return line
 
 
-def _children(node: yaml.Node) -> list[yaml.Node]:
-    if isinstance(node, yaml.MappingNode):
-        return [n for kv in node.value for n in kv]
-    if isinstance(node, yaml.SequenceNode):
-        return list(node.value)
-    return []
-
-
 def check_bounds(root: yaml.Node, source: str) -> None:
     """Reject a node graph whose expansion exceeds MAX_YAML_NODES / _DEPTH / _ALIASES.
 
     An alias makes two places share one node, so the graph is a DAG (or, for a
-    recursive anchor, has a cycle). One iterative post-order walk sizes every shared node
-    once: expanded size = 1 + the children's sizes, depth = 1 + the deepest child's, in
-    time linear in the graph, whatever the expansion.
+    recursive anchor, has a cycle). One iterative post-order walk over the collection
+    nodes sizes every shared node once: expanded size = 1 + the children's sizes, depth =
+    1 + the deepest child's, in time linear in the graph, whatever the expansion
+    (scalars are counted in their parent's step, never pushed).
 
     Raises:
         SrlplanInputError: naming the line of the node where a bound is first exceeded.
     """
+    scalar = yaml.ScalarNode
+    mapping = yaml.MappingNode
     size: dict[int, int] = {}
     depth: dict[int, int] = {}
     on_path: set[int] = set()
-    edges = 0
     stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    refs = 1   # references to collection nodes (the root's is the document)
 
     def fail(node: yaml.Node, what: str) -> None:
         raise SrlplanInputError(source, "", what, node.start_mark.line + 1)
 
+    def kids_of(node):
+        return [n for kv in node.value for n in kv] if node.__class__ is mapping else node.value
+
+    if root.__class__ is scalar:
+        return
     while stack:
         node, done = stack.pop()
         key = id(node)
-        kids = _children(node)
         if done:
             on_path.discard(key)
-            size[key] = 1 + sum(size[id(k)] for k in kids)
-            depth[key] = 1 + max((depth[id(k)] for k in kids), default=0)
-            if size[key] > MAX_YAML_NODES:
+            n, d = 1, 1
+            for k in kids_of(node):
+                if k.__class__ is scalar:
+                    n += 1
+                else:
+                    n += size[id(k)]
+                    d = max(d, depth[id(k)])
+            size[key], depth[key] = n, d + 1
+            if n > MAX_YAML_NODES:
                 fail(node, f"the document expands to more than {MAX_YAML_NODES:,} YAML nodes "
                      "(aliases counted at every use); srlplan reads documents up to that size")
-            if depth[key] > MAX_YAML_DEPTH:
+            if d + 1 > MAX_YAML_DEPTH:
                 fail(node, f"nesting deeper than {MAX_YAML_DEPTH} levels (aliases expanded)")
             continue
         if key in size:
             continue
         on_path.add(key)
         stack.append((node, True))
-        edges += len(kids)
-        for k in kids:
-            if id(k) in on_path:
-                fail(k, "recursive alias (a node that contains itself)")
-            if id(k) not in size:
-                stack.append((k, False))
-    aliases = edges - (len(size) - 1)
+        for k in kids_of(node):
+            if k.__class__ is not scalar:
+                refs += 1
+                kk = id(k)
+                if kk in on_path:
+                    fail(k, "recursive alias (a node that contains itself)")
+                if kk not in size:
+                    stack.append((k, False))
+    # alias uses of sequences and mappings: references beyond the first to each (an
+    # alias of a scalar adds one node per use, which the size bound counts)
+    aliases = refs - len(size)
     if aliases > MAX_YAML_ALIASES:
-        fail(root, f"{aliases:,} alias uses; srlplan reads documents with up to "
-             f"{MAX_YAML_ALIASES:,}")
+        fail(root, f"{aliases:,} alias uses of sequences or mappings; srlplan reads "
+             f"documents with up to {MAX_YAML_ALIASES:,}")
 
 
 def read_yaml(path: str | Path) -> tuple[Any, yaml.Node | None]:

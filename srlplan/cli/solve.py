@@ -105,7 +105,7 @@ def _candidate_table(sol, shown, console):
 
     def build(cols):
         table = Table(title=Text(printable(f"srlplan solve: {spec.name}: T_C in C, T in A "
-                                           f"(Eq. 4), arm reaches T_NC; coverage >= {tol:.0%}")),
+                                           f"(Eq. 4), arm reaches T_NC; coverage >= {tol:.1%}")),
                       title_justify="left", box=box.SIMPLE_HEAD, padding=(0, 1), pad_edge=False)
         for head, just, _, _ in cols:
             table.add_column(head, justify=just, no_wrap=True)
@@ -123,7 +123,7 @@ def _stacked(sol, shown, console) -> None:
 
     spec = sol.task.spec
     console.print(Text(printable(f"srlplan solve: {spec.name} (coverage >= "
-                                 f"{spec.constraints.coverage_tolerance:.0%})"), style="bold"))
+                                 f"{spec.constraints.coverage_tolerance:.1%})"), style="bold"))
     rank = 0
     for c in shown:
         rank += c.feasible
@@ -173,7 +173,7 @@ def _print_solution(sol, explain: bool, console) -> None:
                  "straight-beam payload capacity (Tab. S1 fit)")
     if any(c.borderline for c in shown):
         notes.append(f"*: borderline, a coverage within {100 * BORDERLINE_BAND:.0f} percentage "
-                     f"point of the {tol:.0%} threshold (the answer could change with a "
+                     f"point of the {tol:.1%} threshold (the answer could change with a "
                      "centimetre's change; docs/tasks.md)")
     console.print(Text(" ".join(notes), style="dim"))
     c = sol.chosen
@@ -199,7 +199,7 @@ def _print_solution(sol, explain: bool, console) -> None:
         ]
         if c.borderline:
             parts.append((f"  - borderline: {', '.join(c.borderline)} within "
-                          f"{100 * BORDERLINE_BAND:.0f} percentage point of the {tol:.0%} "
+                          f"{100 * BORDERLINE_BAND:.0f} percentage point of the {tol:.1%} "
                           "threshold; check the task's dimensions", "yellow"))
         fewer = [x for x in sol.candidates if not x.feasible and x.n < c.n]
         if fewer:

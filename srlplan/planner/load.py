@@ -1,7 +1,7 @@
 """Reading task and day files: YAML -> validated spec + body, located errors.
 
-Two validation passes: the first checks the structure (so the ``body`` field
-is known to be a string), the second re-validates with the body's placement
+The ``body`` field is read first (a structural validation pass names it when it
+is not a string), then the task is validated once with the body's placement
 names and the file's folder in the context, so an unknown placement, a bad
 mesh or an unknown module type is an error at its own line.
 """
@@ -60,8 +60,8 @@ def is_plan_file(data: Any) -> bool:
         and "tasks" not in data
 
 
-MAX_POINTS = 200_000
-"""Most points in one points region (docs/tasks.md, "Limits"): parsing YAML costs ~25 us
+MAX_POINTS = 100_000
+"""Most points in one points region (docs/tasks.md, "Limits"): parsing YAML costs ~30 us
 a point, so this bounds a task file to seconds; a larger cloud belongs in a mesh."""
 
 
@@ -84,9 +84,11 @@ def load_task_data(data: Any, root, source: str, base_dir: Path) -> LoadedTask:
 
     data = _mapping(data, source, root)
     kinds = names("modules")
-    spec = validate(TaskSpec, data, source, root, context={"module_kinds": kinds})
-    _check_sizes(spec, source, root)
-    ref = _body_ref(spec.body, base_dir)
+    body_ref = data.get("body", "average")
+    if not (isinstance(body_ref, str) and body_ref):
+        # the structural pass names the bad ``body`` field (a large file is validated once)
+        body_ref = validate(TaskSpec, data, source, root, context={"module_kinds": kinds}).body
+    ref = _body_ref(body_ref, base_dir)
     if isinstance(ref, Path) and not ref.is_file():
         # the task's field is what is wrong (errors inside a body file name that file)
         found = "is a directory" if ref.is_dir() else "not found"
@@ -106,6 +108,7 @@ def load_task_data(data: Any, root, source: str, base_dir: Path) -> LoadedTask:
     spec = validate(TaskSpec, data, source, root,
                     context={"module_kinds": kinds, "placements": list(body.placements),
                              "base_dir": base_dir})
+    _check_sizes(spec, source, root)
     return LoadedTask(spec=spec, source=source, base_dir=base_dir, body=body)
 
 

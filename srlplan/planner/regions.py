@@ -259,13 +259,24 @@ def mesh_contains(mesh, pts: np.ndarray) -> np.ndarray:
     return MeshIndex(mesh.vertices, mesh.faces).contains(pts)
 
 
+def principal_box(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(extents (3,), T (4,4)) of a box around ``vertices`` aligned with their principal
+    axes: a thin slanted rod fills ~80 % of it and 0.006 % of its axis-aligned box. (A
+    minimal oriented box needs the convex hull: 1.4 s for 20k faces, for a few per cent.)"""
+    v = np.asarray(vertices, dtype=float)
+    _, vecs = np.linalg.eigh(np.cov((v - v.mean(axis=0)).T))
+    R = vecs * np.where(np.linalg.det(vecs) < 0, -1.0, 1.0)[None]       # proper rotation
+    local = v @ R
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    ext = np.maximum(hi - lo, 1e-9)
+    return ext, homogeneous(R, R @ (0.5 * (lo + hi)))
+
+
 def _sample_mesh(mesh, name: str, n: int) -> np.ndarray:
-    """The first ``n`` points of the R3 sequence in the mesh's oriented bounding box that
-    lie inside the mesh (a thin slanted rod fills ~80 % of its oriented box and 0.006 %
-    of its axis-aligned one). Raises ValueError when MESH_CANDIDATES candidates gave no
-    point inside."""
-    box = mesh.bounding_box_oriented.primitive
-    ext, T = np.asarray(box.extents, dtype=float), np.asarray(box.transform, dtype=float)
+    """The first ``n`` points of the R3 sequence in the mesh's principal-axes box that lie
+    inside the mesh. Raises ValueError when MESH_CANDIDATES candidates gave no point
+    inside."""
+    ext, T = principal_box(mesh.vertices)
     fill = max(mesh.volume / float(np.prod(ext)), 1e-3)
     index = MeshIndex(mesh.vertices, mesh.faces)
     out: list[np.ndarray] = []
