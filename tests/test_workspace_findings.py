@@ -29,10 +29,24 @@ def w(table, p, n, key):
     return table.row(p, n)[key]
 
 
-def test_workspace_ratios_sum_to_one_everywhere(table):
-    """Eq. 3: sum_i w_i = 1 (exact for the volumetric method: R is partitioned voxel by voxel)."""
+def test_volumes_obey_the_set_algebra_of_eq2_everywhere(table):
+    """Eq. 2 on every row's volumes: C, E_V and E_NV (each counted through its own mask)
+    partition R, |C| + |E_V| + |E_NV| = |R|; A = R u H with C = R n H, so
+    |A| = |H| + |R| - |C|, C lies inside both R and H and A contains both.
+
+    |C| is counted on R's voxel grid and |H| on H's own, so C inside H holds up to the
+    row's error estimate, not exactly: at chest n = 10 (R's voxels ~4 cm) |C| exceeds
+    |H| by 0.010 m^3 (1 % of |H|, rel_error 2.6 %), and so |A| falls short of |R|."""
     for r in table.rows:
-        assert r["w_C"] + r["w_EV"] + r["w_ENV"] == pytest.approx(1.0, abs=1e-9)
+        v = r["volumes"]
+        slack = r["rel_error"] * v["R"]     # bounds the row's error estimate of |C|
+        assert min(v.values()) >= 0.0
+        assert v["C"] + v["E_V"] + v["E_NV"] == pytest.approx(v["R"], rel=1e-9)
+        assert v["A"] == pytest.approx(v["H"] + v["R"] - v["C"], rel=1e-9)
+        assert v["C"] <= v["R"] * (1 + 1e-9)
+        assert v["C"] <= v["H"] + slack
+        assert v["A"] >= v["H"] * (1 - 1e-9)
+        assert v["A"] >= v["R"] - slack
         assert r["r_e"] >= r["r_ev"] - 1e-9 >= 1.0 - 1e-6
 
 
@@ -97,6 +111,9 @@ def test_scenarios_paper_method_chest_and_back(tmp_path, monkeypatch):
     assert workspace_set(body, "chest", ("strong",) * 2, "paper").ratios["w_C"] >= 0.98
     assert workspace_set(body, "back", ("strong",) * 2, "paper").ratios["w_ENV"] >= 0.98
     ws = workspace_set(body, "leg-front", ("strong",) * 3, "paper")
-    assert sum(ws.ratios[k] for k in ("w_C", "w_EV", "w_ENV")) == pytest.approx(1.0)
+    v = ws.volumes   # convex hulls: the parts rebuild R within the paper's 10 % (Methods)
+    assert abs(v["C"] + v["E_V"] + v["E_NV"] - v["R"]) <= 0.10 * v["R"]
+    assert v["A"] == pytest.approx(v["H"] + v["R"] - v["C"], rel=1e-9)
+    assert v["A"] >= max(v["H"], v["R"]) * (1 - 1e-9)
     assert ws.threshold is not None and ws.threshold > 0
     assert np.isfinite(ws.volumes["H"]) and ws.volumes["H"] > 0
