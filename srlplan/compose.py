@@ -27,7 +27,7 @@ from srlplan import plugins
 from srlplan.backends.base import check_hardware_plugin, check_interface_plugin
 from srlplan.backends.interfaces import default_interface
 from srlplan.control.qp import QPController
-from srlplan.control.runtime import RunSummary, Runtime, jsonable
+from srlplan.control.runtime import RunSummary, Runtime, StopRequest, jsonable
 from srlplan.control.safety import SafetyFilter
 from srlplan.errors import SrlplanInputError
 from srlplan.modules.arm import ArmModel
@@ -160,7 +160,24 @@ def run_plan(plan_path: str | Path, *, hardware: str = "sim", interface: str | N
     (:func:`srlplan.backends.interfaces.default_interface`); an interface declaring
     ``uses_plan`` (the autonomous one) receives the plan's task data as options, so it
     can take its mode, circle or waypoints from the plan's controller and regions.
+
+    SIGINT, SIGTERM and SIGHUP are caught from the start (:class:`StopRequest`): one that
+    arrives while the plan loads or the QP compiles ends the run before anything is
+    configured, one during the run takes the loop's stop path (hold, deactivate, log
+    closed with its summary); the exit code is the CLI's (:data:`EXIT_CODES`).
     """
+    stop = StopRequest()
+    with stop.catching_signals():
+        return _run_plan(plan_path, stop, hardware=hardware, interface=interface,
+                         duration=duration, log=log, hw_options=hw_options,
+                         interface_options=interface_options, realtime=realtime, port=port,
+                         on_tick=on_tick)
+
+
+def _run_plan(plan_path: str | Path, stop: StopRequest, *, hardware: str, interface: str | None,
+              duration: float | None, log: str | Path | None, hw_options: dict | None,
+              interface_options: dict | None, realtime: bool, port: str | None,
+              on_tick: Callable[[dict, Any], None] | None) -> RunSummary:
     plan = load_plan(plan_path)
     config = plan.controller
     arm = ArmModel(placement=plan.chosen.placement, modules=list(plan.chosen.modules))
@@ -182,7 +199,7 @@ def run_plan(plan_path: str | Path, *, hardware: str = "sim", interface: str | N
         runtime = Runtime(arm, controller, hw, iface, safety, dt=dt, duration=duration,
                           realtime=realtime, log=run_log, interface_options=iopts,
                           on_tick=on_tick, header={"plan": str(plan_path), "hardware": hardware,
-                                                   "interface": iname})
+                                                   "interface": iname}, stop=stop)
     except BaseException:
         if run_log is not None:
             run_log.close(keep=False)   # nothing ran: no log, no temporary file

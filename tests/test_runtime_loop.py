@@ -193,7 +193,13 @@ def test_log_is_json_lines_with_header_ticks_summary(qp, tmp_path):
     summary, _, _, _ = _run(qp, Scripted(cmds), duration=0.05, log=log)
     lines = log.read_text().splitlines()
     recs = [json.loads(x) for x in lines]
-    assert [r["type"] for r in recs] == ["header"] + ["tick"] * 10 + ["summary"]
+    assert [r["type"] for r in recs] == ["header"] + ["tick"] * 10 + ["stop", "summary"]
+    # every tick carries the hold/fault state: tick 4's NaN command was held by the filter
+    assert [r["hold"] for r in recs[1:11]] == [k == 4 for k in range(10)]
+    assert all(r["fault"] is None for r in recs[1:11])
+    stop = recs[11]
+    assert stop["reason"] == "duration" and stop["hold"]["dtheta_d"] == [0.0] * 6
+    assert stop["hold_sent_s"] <= stop["deactivated_s"]
     assert recs[0]["n_motors"] == 6 and recs[0]["dt"] == DT
     t = recs[1]
     for key in ("k", "t", "hw_t", "interface", "raw_command", "command", "measured",
@@ -207,28 +213,60 @@ def test_log_is_json_lines_with_header_ticks_summary(qp, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["run.jsonl"]  # no temp file left
 
 
-def test_sigint_stops_cleanly_with_the_arm_holding(qp, tmp_path):
+@pytest.mark.parametrize("sig, name", [(signal.SIGINT, "sigint"), (signal.SIGTERM, "sigterm"),
+                                       (signal.SIGHUP, "sighup")])
+def test_stop_signals_stop_cleanly_with_the_arm_holding(qp, tmp_path, sig, name):
+    """SIGINT, SIGTERM and SIGHUP take the same path (issue 11 item 3)."""
     log = tmp_path / "run.jsonl"
     iface = Scripted([InterfaceCommand(kind="joint_velocity", joint_velocity=np.full(6, 0.4))] * 500,
-                     at_tick=25, action=lambda: os.kill(os.getpid(), signal.SIGINT))
-    before = signal.getsignal(signal.SIGINT)
+                     at_tick=25, action=lambda: os.kill(os.getpid(), sig))
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     summary, records, hw, rt = _run(qp, iface, duration=None, log=log)
-    assert summary.stopped_by == "sigint" and summary.ticks == 26
-    assert signal.getsignal(signal.SIGINT) is before
+    assert summary.stopped_by == name and summary.ticks == 26
+    assert {s: signal.getsignal(s) for s in before} == before
     assert rt.hardware.history[-2:] == ["inactive", "unconfigured"] and iface.calls[-1] == "deactivate"
     # holding: the sim's command is a zero-velocity hold where the arm is, next to the
     # last safe command (the servo lags it by a few milliradians)
     assert not np.any(hw._command.dtheta_d)
     assert np.allclose(hw._command.theta_d, records[-1]["command"]["theta_d"], atol=0.02)
     assert np.allclose(hw._command.theta_d, hw.true_state[0])
-    assert json.loads(log.read_text().splitlines()[-1])["stopped_by"] == "sigint"
+    recs = [json.loads(x) for x in log.read_text().splitlines()]
+    stop, last = recs[-2], recs[-1]
+    assert last["type"] == "summary" and last["stopped_by"] == name
+    assert stop["type"] == "stop" and stop["reason"] == name
+    assert stop["requested_s"] <= stop["hold_sent_s"] <= stop["deactivated_s"]
+    assert np.allclose(stop["hold"]["theta_d"], hw._command.theta_d, atol=0.02)
+    assert [p.name for p in tmp_path.iterdir()] == ["run.jsonl"]   # no temporary file left
 
 
-def test_hardware_fault_stops_and_calls_on_error(qp):
-    summary, records, hw, rt = _run(qp, Scripted([]), duration=1.0, fault_at=0.05)
+def test_a_stop_requested_before_start_moves_nothing(qp, tmp_path):
+    hw = _sim()
+    rt = Runtime(ARM, qp, hw, Scripted([]), SafetyFilter.from_config(CONFIG), dt=DT,
+                 duration=1.0, realtime=False, log=JsonlLog(tmp_path / "run.jsonl"))
+    rt.request_stop("sigterm")          # e.g. SIGTERM while the plan loaded
+    summary = rt.run()
+    assert summary.stopped_by == "sigterm" and summary.ticks == 0
+    assert rt.hardware.history == ["unconfigured"] and hw.servo is None
+    recs = [json.loads(x) for x in (tmp_path / "run.jsonl").read_text().splitlines()]
+    assert [r["type"] for r in recs] == ["summary"]
+
+
+def test_hardware_fault_stops_and_calls_on_error(qp, tmp_path):
+    log = tmp_path / "run.jsonl"
+    summary, records, hw, rt = _run(qp, Scripted([]), duration=1.0, fault_at=0.05, log=log)
     assert summary.stopped_by == "fault" and "injected" in summary.error
     assert rt.hardware.history[-3:] == ["active", "error", "unconfigured"]   # on_error, cleanup
     assert 9 <= summary.ticks <= 11
+    recs = [json.loads(x) for x in log.read_text().splitlines()]
+    ticks = [r for r in recs if r["type"] == "tick"]
+    # the tick whose read brought the fault says so; the ones before do not
+    assert ticks[-1]["fault"] == "injected" and all(r["fault"] is None for r in ticks[:-1])
+    fault = next(r for r in recs if r["type"] == "fault")
+    assert "injected" in fault["cause"] and fault["ticks"] == summary.ticks
+    assert fault["onset_s"] <= fault["detected_s"] <= fault["hold_sent_s"]
+    assert 0 <= fault["detection_latency_s"] <= fault["hold_latency_s"] < 0.5
+    assert fault["last_ok_hw_t"] < fault["hw_t"] == ticks[-1]["hw_t"]
+    assert [r["type"] for r in recs][-2:] == ["fault", "summary"]   # on_error held: no stop sequence
 
 
 def test_a_fault_on_the_last_tick_is_still_a_fault(qp):

@@ -116,3 +116,7 @@ def emulate(
         typer.echo(f"emulator: {s.frames_in} frames in, {s.frames_out} out, {s.commands} commands, "
                    f"decoder errors {dict(emu.decoder.stats.errors)}, faults {s.fault_counts}, "
                    f"max loop gap {1e3 * s.max_loop_gap_s:.1f} ms", err=True)
+        # the device's last lifecycle events on the system-wide monotonic clock, so a test
+        # or a benchmark in another process can tell when the board held (e.g. after SIGTERM)
+        typer.echo("emulator events: " + (", ".join(f"{e.kind}@{e.t:.6f}" for e in emu.events[-12:])
+                                          or "none"), err=True)

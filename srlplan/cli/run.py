@@ -10,7 +10,8 @@ Programming-based Control Policy").
 Prints a summary (ticks, deadline overruns, solve-time median/p99, max task
 error, safety events). Every tick is logged, by default to PLAN.run.jsonl
 beside the plan (``--log`` elsewhere, ``--no-log`` not at all). A bad plan file or option exits with code 2; a hardware
-fault with code 1; Ctrl-C stops the loop cleanly, the arm holding (exit 130).
+fault with code 1; Ctrl-C (SIGINT), SIGTERM and SIGHUP stop the loop cleanly, the arm
+holding, the log complete: exit 130, 143 and 129 (128 + the signal number).
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ def run(
 ) -> None:
     """Run a plan on a hardware backend and print a summary."""
     from srlplan.compose import hardware_class, parse_options, run_plan
+    from srlplan.control.runtime import EXIT_CODES
     from srlplan.errors import SrlplanInputError
 
     if not realtime and hardware != "sim":
@@ -68,7 +70,5 @@ def run(
         typer.echo(json.dumps(summary.as_dict(), indent=2))
     else:
         typer.echo(summary.format())
-    if summary.stopped_by == "fault":
-        raise typer.Exit(1)
-    if summary.stopped_by == "sigint":
-        raise typer.Exit(130)
+    if summary.stopped_by in EXIT_CODES:
+        raise typer.Exit(EXIT_CODES[summary.stopped_by])

@@ -16,7 +16,11 @@ file to them), and reaches them through their protocols only
 (:mod:`srlplan.backends.base`). It owns their lifecycle, ros2_control style
 (:mod:`srlplan.control.lifecycle`): configure -> activate (command = measured
 state) -> ticks -> deactivate (hold) -> cleanup; a fault calls ``on_error``, then
-``cleanup``. SIGINT ends the loop after the current tick, with the arm holding.
+``cleanup``. SIGINT, SIGTERM and SIGHUP (Ctrl-C, systemd / ``docker stop`` /
+``timeout``, a closed terminal) all take one path (:class:`StopRequest`): the
+loop ends after the current tick, sends the hold, deactivates, writes the stop
+and summary records and closes the log; the CLI then exits 128 + the signal
+number (:data:`EXIT_CODES`).
 """
 
 from __future__ import annotations
@@ -40,6 +44,14 @@ from srlplan.control.lifecycle import ManagedHardware, ManagedInterface
 from srlplan.control.safety import SafetyFilter
 from srlplan.errors import HardwareFault, SrlplanInputError
 from srlplan.modules.arm import ArmModel
+
+#: The signals that stop a run, all the same way, and the name each gives ``stopped_by``.
+STOP_SIGNALS: dict[int, str] = {signal.SIGINT: "sigint", signal.SIGTERM: "sigterm",
+                                signal.SIGHUP: "sighup"}
+#: Exit code of `srlplan run` per ``stopped_by`` (128 + signal number; 1 for a fault).
+EXIT_CODES: dict[str, int] = {"fault": 1, "sigint": 130, "sigterm": 143, "sighup": 129}
+#: Safety events whose command is the hold (the last safe position, zero velocity).
+HOLD_EVENTS = frozenset({"solver_failure", "shape", "non_finite"})
 
 #: StepInfo.status values that mean the QP produced a usable solution (StepInfo.status is
 #: one of ok / failed / nan, srlplan.control.qp).
@@ -138,6 +150,44 @@ class RunSummary:
         return "\n".join(lines)
 
 
+# ----------------------------------------------------------------------------- stopping
+class StopRequest:
+    """Why the run should stop and when that was asked (monotonic clock), set from a
+    signal handler, another thread or the loop itself; the first reason wins.
+
+    :meth:`catching_signals` routes :data:`STOP_SIGNALS` here while it is open (main
+    thread only; the previous handlers are restored on exit). The composition root
+    opens it before it opens the log, so a signal during start-up also ends the run
+    through the stop path instead of killing the process mid-write.
+    """
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+        self.t: float | None = None
+
+    def request(self, reason: str) -> None:
+        if self.reason is None:
+            self.t = time.monotonic()
+            self.reason = reason
+
+    def _on_signal(self, signum, frame) -> None:  # noqa: ARG002
+        self.request(STOP_SIGNALS.get(signum, f"signal {signum}"))
+
+    @contextlib.contextmanager
+    def catching_signals(self):
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+        previous = {}
+        try:
+            for sig in STOP_SIGNALS:
+                previous[sig] = signal.signal(sig, self._on_signal)
+            yield self
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+
+
 # ----------------------------------------------------------------------------- runtime
 def solver_ok(info: Any) -> bool:
     """Did the controller's StepInfo report a usable solution?"""
@@ -164,6 +214,8 @@ class Runtime:
         interface_options: passed to ``interface.configure``.
         header: extra fields of the log's header record.
         on_tick: called with (record, hardware backend) after every tick (experiments).
+        stop: the run's :class:`StopRequest` (the composition root's, already catching
+            signals); default: a new one, catching signals while :meth:`run` runs.
     """
 
     def __init__(self, arm: ArmModel, controller, hardware: HardwareBackend,
@@ -171,7 +223,8 @@ class Runtime:
                  dt: float, duration: float | None = 10.0, realtime: bool = True,
                  log: RunLog | None = None, interface_options: dict | None = None,
                  header: dict | None = None,
-                 on_tick: Callable[[dict, Any], None] | None = None):
+                 on_tick: Callable[[dict, Any], None] | None = None,
+                 stop: StopRequest | None = None):
         if not dt > 0:
             raise ValueError("dt must be > 0")
         if duration is not None and not (duration >= 0 and math.isfinite(duration)):
@@ -185,25 +238,32 @@ class Runtime:
         self.interface_options = dict(interface_options or {})
         self.header = dict(header or {})
         self.on_tick = on_tick
-        self._stop_reason: str | None = None
+        self.stop = stop if stop is not None else StopRequest()
+        self._t0 = time.monotonic()
+
+    @property
+    def _stop_reason(self) -> str | None:
+        return self.stop.reason
 
     def request_stop(self, reason: str = "request") -> None:
         """Ask the loop to stop after the current tick (thread- and signal-safe)."""
-        if self._stop_reason is None:
-            self._stop_reason = reason
-
-    def _on_sigint(self, signum, frame) -> None:  # noqa: ARG002
-        self.request_stop("sigint")
+        self.stop.request(reason)
 
     def _fault(self, what: str) -> HardwareFault:
         return HardwareFault(f"{self.hardware.part.name}: {what}")
 
     def run(self) -> RunSummary:
         """Run the loop; always leaves the arm holding, the parts cleaned up, the log closed."""
+        with self.stop.catching_signals():
+            return self._run()
+
+    def _now(self) -> float:
+        """Seconds since the loop object was made (the run's clock for fault/stop times)."""
+        return time.monotonic() - self._t0
+
+    def _run(self) -> RunSummary:
         hw, iface, log = self.hardware, self.interface, self.log
         summary = RunSummary(log=str(log.path) if log else None)
-        main_thread = threading.current_thread() is threading.main_thread()
-        old_handler = signal.signal(signal.SIGINT, self._on_sigint) if main_thread else None
         solve_times: list[float] = []
         tick_times: list[float] = []
         events = Counter()
@@ -215,27 +275,39 @@ class Runtime:
         tol_rad = None if tol_deg is None else math.radians(tol_deg)
         filter_ready = False
         wall0 = time.perf_counter()
+        # fault bookkeeping (docs/runtime.md, "fault" record): the first read that carried
+        # the fault, the hardware time of the last state without one, the cause
+        self._fault_onset: float | None = None
+        self._fault_hw_t: float | None = None
+        self._last_ok_hw_t: float | None = None
+        fault_record: dict | None = None
+        state: JointState | None = None
         try:
-            hw.configure(self.arm)
-            state = hw.activate()
-            if state.fault or not np.all(np.isfinite(np.asarray(state.theta, float))):
-                # Nothing safe to start from: the backend's fault path holds or stops the arm.
-                raise self._fault(f"fault {state.fault}" if state.fault
-                                  else "non-finite joint state at activation")
-            self.safety.reset(state)
-            filter_ready = True
-            self.controller.reset(state)
-            iface.configure(self.arm, self.interface_options)
-            iface.activate(state)
-            if log:
-                log.write({"type": "header", "srlplan_log": 1, "dt": self.dt,
-                           "modules": list(self.arm.modules), "placement": self.arm.placement,
-                           "n_motors": self.arm.n_motors, "realtime": self.realtime,
-                           "started_utc": datetime.now(timezone.utc).isoformat(), **self.header})
+            if self._stop_reason is None:          # a signal during start-up: nothing moves
+                hw.configure(self.arm)
+            if self._stop_reason is None:
+                state = hw.activate()
+                self._note_state(state)
+                if state.fault or not np.all(np.isfinite(np.asarray(state.theta, float))):
+                    # Nothing safe to start from: the backend's fault path holds or stops the arm.
+                    raise self._fault(f"fault {state.fault}" if state.fault
+                                      else "non-finite joint state at activation")
+                self.safety.reset(state)
+                filter_ready = True
+                self.controller.reset(state)
+                iface.configure(self.arm, self.interface_options)
+                iface.activate(state)
+                if log:
+                    log.write({"type": "header", "srlplan_log": 1, "dt": self.dt,
+                               "modules": list(self.arm.modules), "placement": self.arm.placement,
+                               "n_motors": self.arm.n_motors, "realtime": self.realtime,
+                               "started_utc": datetime.now(timezone.utc).isoformat(),
+                               **self.header})
             n_ticks = None if self.duration is None else int(round(self.duration / self.dt))
             k = 0
             deadline = time.perf_counter()
-            while self._stop_reason is None and (n_ticks is None or k < n_ticks):
+            while state is not None and self._stop_reason is None \
+                    and (n_ticks is None or k < n_ticks):
                 t_start = time.perf_counter()
                 if state.fault:
                     raise self._fault(f"fault {state.fault}")
@@ -252,9 +324,10 @@ class Runtime:
                 hw.write(sent)
                 measured = state
                 state = hw.read()
+                self._note_state(state)
                 tick_time = time.perf_counter() - t_start
                 overrun = tick_time > self.dt
-                if self.realtime:
+                if self.realtime and not state.fault:   # a fault is handled at once, not slept on
                     deadline += self.dt
                     delay = deadline - time.perf_counter()
                     if delay > 0:
@@ -290,20 +363,31 @@ class Runtime:
                     "active_constraints": [str(c) for c in
                                            (getattr(info, "active_constraints", None) or [])],
                     "safety": tick_events, "tick_time_s": tick_time, "overrun": overrun,
+                    "hold": any(e["kind"] in HOLD_EVENTS for e in tick_events),
+                    "fault": state.fault,
                 }
                 if log:
                     log.write(record)
                 if self.on_tick is not None:
                     self.on_tick(record, hw.part)
                 k += 1
-            if state.fault:   # latched on the last tick's read: still a fault, not a clean end
+            if state is not None and state.fault:   # latched on the last tick's read: a fault
                 raise self._fault(f"fault {state.fault}")
             summary.stopped_by = self._stop_reason or ("duration" if n_ticks is not None else "end")
         except (HardwareFault, OSError) as exc:
+            detected = self._now()
             summary.stopped_by, summary.error = "fault", f"{type(exc).__name__}: {exc}"
             if hw.state != "unconfigured":
                 with contextlib.suppress(Exception):  # noqa: BLE001 - on_error must not mask the fault
                     hw.on_error()
+            onset = self._fault_onset if self._fault_onset is not None else detected
+            hold_sent = self._now()
+            fault_record = {"type": "fault", "cause": summary.error,
+                            "onset_s": onset, "detected_s": detected, "hold_sent_s": hold_sent,
+                            "detection_latency_s": detected - onset,
+                            "hold_latency_s": hold_sent - onset,
+                            "hw_t": self._fault_hw_t, "last_ok_hw_t": self._last_ok_hw_t,
+                            "ticks": len(tick_times)}
         except BaseException as exc:  # a bug in a plugin: the arm still holds, then re-raise
             summary.stopped_by, summary.error = "error", f"{type(exc).__name__}: {exc}"
             raise
@@ -311,17 +395,29 @@ class Runtime:
             summary.ticks = len(tick_times)
             summary.sim_time_s = summary.ticks * self.dt
             try:
-                self._shut_down(filter_ready)
+                if log and fault_record is not None:
+                    log.write(fault_record)
+                self._shut_down(filter_ready, summary)
             finally:
-                if old_handler is not None:
-                    signal.signal(signal.SIGINT, old_handler)
                 self._finish(summary, wall0, solve_times, tick_times, max_err, events)
         return summary
 
-    def _shut_down(self, filter_ready: bool) -> None:
+    def _note_state(self, state: JointState) -> None:
+        """Keep the time of the first faulted read and the last good hardware time."""
+        if state.fault is None:
+            self._last_ok_hw_t = state.t
+        elif self._fault_onset is None:
+            self._fault_onset, self._fault_hw_t = self._now(), state.t
+
+    def _shut_down(self, filter_ready: bool, summary: RunSummary) -> None:
         """The stop sequence; the hardware is held, powered down and cleaned up even when
-        the interface's ``deactivate`` or the hold itself raises."""
-        hw = self.hardware
+        the interface's ``deactivate`` or the hold itself raises. Writes the ``stop``
+        record (when the arm was active): why, and when the hold and the power-down went out."""
+        hw, log = self.hardware, self.log
+        stop = {"type": "stop", "reason": summary.stopped_by,
+                "requested_s": self._since_start(self.stop.t), "hold_sent_s": None,
+                "deactivated_s": None, "hold": None}
+        was_active = hw.state == "active"
         try:
             if self.interface.state == "active":
                 self.interface.deactivate()
@@ -333,13 +429,22 @@ class Runtime:
                     # deactivate holds the measured position).
                     try:
                         if filter_ready:
-                            hw.write(self.safety.hold())
+                            held = self.safety.hold()
+                            hw.write(held)
+                            stop["hold_sent_s"] = self._now()
+                            stop["hold"] = _command_record(held)
                             hw.read()
                     finally:
                         hw.deactivate()
+                        stop["deactivated_s"] = self._now()
             finally:
                 if hw.state in ("inactive", "error"):
                     hw.cleanup()          # release the link
+                if log and was_active:
+                    log.write(stop)
+
+    def _since_start(self, t_monotonic: float | None) -> float | None:
+        return None if t_monotonic is None else t_monotonic - self._t0
 
     def _finish(self, summary: RunSummary, wall0: float, solve_times: list[float],
                 tick_times: list[float], max_err: dict[str, float], events: Counter) -> None:
