@@ -3,6 +3,7 @@ exit 0, 1 or 2 with a message, never a traceback."""
 
 import json
 
+import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -126,5 +127,10 @@ def test_valid_specs_are_solved_or_explained(tmp_path_factory, capsys, reg, bias
         best = [c for c in d["candidates"] if c["feasible"]][0]
         assert (best["placement"], best["modules"]) == (chosen["placement"], chosen["modules"])
         assert best["payload_margin_kg"] >= 0
+        # never a stack that cannot hold itself, always within capacity / safety factor
+        assert best["payload_capacity_kg"] > 0
+        assert best["payload_allowed_kg"] >= reg["payload_kg"] - 1e-4
+        assert best["payload_allowed_kg"] == pytest.approx(
+            best["payload_capacity_kg"] / best["payload_safety_factor"], abs=2e-4)
         if reg["kind"] == "collaborative":
             assert chosen["autonomy"] == "manual"

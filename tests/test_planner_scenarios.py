@@ -20,8 +20,8 @@ TOP_KEYS = {"task", "chosen", "candidates", "suggestions"}
 CHOSEN_KEYS = {"placement", "n", "modules", "autonomy", "rule", "borderline"}
 CANDIDATE_KEYS = {"placement", "n", "modules", "feasible", "coverage_TC_in_C",
                   "coverage_T_in_A", "coverage_TNC_in_R", "coverage_TNC_in_ENV",
-                  "payload_capacity_kg", "payload_margin_kg", "w_C", "w_EV", "w_ENV",
-                  "borderline"}
+                  "payload_capacity_kg", "payload_safety_factor", "payload_allowed_kg",
+                  "payload_margin_kg", "w_C", "w_EV", "w_ENV", "borderline"}
 DAY_KEYS = {"day", "cost", "infeasible_tasks", "steps", "tasks"}
 STEP_KEYS = {"task", "placement", "n", "modules", "autonomy", "rule", "placement_changed",
              "modules_removed", "modules_added"}
@@ -87,7 +87,7 @@ def test_high_shelf_suggests_a_larger_stack(capsys):
     assert rc == 1 and d["chosen"] is None and set(d) == TOP_KEYS
     assert all(set(c) == CANDIDATE_KEYS and not c["feasible"] for c in d["candidates"])
     text = " ".join(d["suggestions"])
-    assert "larger stack: chest n=4" in text and "more strong module" in text
+    assert "add one module: a strong: chest n=4" in text and "1 more strong module" in text
     assert "wearer frame" in text          # repositioning cannot help, and it says why
 
 
@@ -95,7 +95,8 @@ def test_heavy_jug_reports_the_payload_shortfall_and_a_move(capsys):
     rc, d = _solve_json(capsys, "heavy_jug.yaml")
     assert rc == 1 and d["chosen"] is None
     text = " ".join(d["suggestions"])
-    assert "cannot carry the payload" in text and "short by 0.48 kg" in text
+    # S,S reach the handle: 1.12 kg / 1.25 = 0.90 kg allowed for 1.6 kg
+    assert "reach is fine: chest n=2 [strong, strong]" in text and "short by 0.70 kg" in text
     assert "reposition:" in text and "n=1 [strong]" in text
     reach = [c for c in d["candidates"] if c["coverage_T_in_A"] >= 0.99
              and c["coverage_TNC_in_R"] >= 0.99]
@@ -208,7 +209,7 @@ def test_day_with_an_infeasible_task_exits_1(tmp_path, capsys):
                  f"  - {TASKS / 'high_shelf.yaml'}\n")
     assert main(["solve", str(p)]) == 1
     out = capsys.readouterr().out
-    assert "no feasible configuration for high_shelf" in out and "larger stack" in out
+    assert "no feasible configuration for high_shelf" in out and "add one module" in out
     assert main(["solve", str(p), "--json"]) == 1
     d = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(c))
     assert d["infeasible_tasks"] == ["high_shelf"] and d["steps"] == [] and d["cost"] is None

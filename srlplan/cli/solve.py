@@ -9,7 +9,8 @@ one (``--day`` insists on it). Exit codes: 0 plan found, 1 no feasible plan
     {"task", "chosen": {"placement", "n", "modules", "autonomy", "rule", "borderline"} | null,
      "candidates": [{"placement", "n", "modules", "feasible", "coverage_TC_in_C",
                      "coverage_T_in_A", "coverage_TNC_in_R", "coverage_TNC_in_ENV",
-                     "payload_capacity_kg", "payload_margin_kg", "w_C", "w_EV", "w_ENV",
+                     "payload_capacity_kg", "payload_safety_factor", "payload_allowed_kg",
+                     "payload_margin_kg", "w_C", "w_EV", "w_ENV",
                      "borderline": [condition, ...]}],
      "suggestions": [str]}
 
@@ -169,8 +170,10 @@ def _print_solution(sol, explain: bool, console) -> None:
         notes.append(f"({hidden} more infeasible candidates: --explain)")
     if dropped and table is not None:
         notes.append(f"(columns left out at this width: {', '.join(dropped)}; --json has all)")
-    notes.append("stack: S strong (1.4 N m), L lightweight (0.52 N m), base first; cap: "
-                 "straight-beam payload capacity (Tab. S1 fit)")
+    sf = spec.constraints.payload_safety_factor
+    notes.append("stack: first letters of the module types, base first; cap: modelled "
+                 "payload capacity (static torque model, Fig. S7 pose, fitted to Tab. S1); "
+                 f"margin: cap / safety factor {sf:g} minus the payload")
     if any(c.borderline for c in shown):
         notes.append(f"*: borderline, a coverage within {100 * BORDERLINE_BAND:.0f} percentage "
                      f"point of the {tol:.1%} threshold (the answer could change with a "
@@ -191,7 +194,9 @@ def _print_solution(sol, explain: bool, console) -> None:
             ("  - feasible: T in A " + _pct(c.coverage_T_in_A)
              + ("" if c.coverage_TC_in_C is None else f", T_C in C {_pct(c.coverage_TC_in_C)}")
              + ("" if c.coverage_TNC_in_R is None else f", T_NC in R {_pct(c.coverage_TNC_in_R)}")
-             + f"; payload {c.payload_required_kg:.2f} kg of {c.payload_capacity_kg:.2f} kg", None),
+             + f"; payload {c.payload_required_kg:.2f} kg of {c.payload_allowed_kg:.2f} kg "
+             f"allowed (capacity {c.payload_capacity_kg:.2f} kg / safety factor "
+             f"{c.safety_factor:g})", None),
             (f"  - autonomy rule: {c.choice.rule}", None),
             (f"    ({c.choice.reason})", None),
             (f"  - ranked first of {sum(x.feasible for x in sol.candidates)} feasible: "
@@ -284,9 +289,20 @@ def _explain(sol, console) -> None:
     console.print(_lines([("ranking", "bold"), (
         f"  cost (weights {spec.preferences.weights.model_dump()}), then larger payload "
         "margin, lighter arm, more T_NC outside H, larger w_max", None)]))
-    rows = ", ".join(f"{'+'.join(s)}: {kg:.2f} kg measured / {m:.2f} kg model ({e:+.0%})"
+    rows = ", ".join(f"{'+'.join(s)}: {kg:.2f} kg measured / {m:.2f} kg model ({e:+.1%})"
                      for s, kg, m, e in tab_s1_comparison())
-    console.print(_lines([("payload model vs Tab. S1", "bold"), (f"  {rows}", None)]))
+    sf = spec.constraints.payload_safety_factor
+    console.print(_lines([
+        ("payload", "bold"),
+        (f"  static torque model of the stack (docs/modules.md): each module's motors hold "
+         f"the gravity moment of everything beyond it in Fig. S7's pose (straight, "
+         f"horizontal, fully extended); planned payload <= capacity / safety factor {sf:g} "
+         "(constraints.payload_safety_factor)", None),
+        (f"  largest region payload {max(r.payload_kg for r in spec.regions):.2f} kg" + (
+            "" if show is None else f"; {show.label()}: capacity "
+            f"{show.payload_capacity_kg:.2f} kg, allowed {show.payload_allowed_kg:.2f} kg, "
+            f"margin {show.payload_margin_kg:+.2f} kg"), None),
+        (f"  payload model vs Tab. S1: {rows}", None)]))
 
 
 _DAY_COLUMNS = (

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from srlplan.errors import SrlplanInputError
-from srlplan.modules.payload import stack_capacity, worn_mass
+from srlplan.modules.payload import DEFAULT_SAFETY_FACTOR, stack_capacity, worn_mass
 from srlplan.modules.resolve import resolve_modules
 from srlplan.planner.autonomy import AutonomyChoice, select_autonomy
 from srlplan.planner.load import LoadedTask
@@ -79,6 +79,7 @@ class Candidate:
     w_ENV: float
     per_region: dict[str, dict[str, float]]
     tolerance: float
+    safety_factor: float = DEFAULT_SAFETY_FACTOR
     choice: AutonomyChoice | None = None
     cost: float = 0.0
     failures: list[str] = field(default_factory=list)
@@ -88,8 +89,28 @@ class Candidate:
         return len(self.modules)
 
     @property
+    def payload_allowed_kg(self) -> float:
+        """Payload the plan may carry: the modelled capacity over the safety factor
+        (srlplan.modules.payload; <= 0 when the stack cannot hold itself)."""
+        return self.payload_capacity_kg / self.safety_factor
+
+    @property
     def payload_margin_kg(self) -> float:
-        return self.payload_capacity_kg - self.payload_required_kg
+        """Allowed payload minus the largest region payload [kg] (< 0: too heavy)."""
+        return self.payload_allowed_kg - self.payload_required_kg
+
+    @property
+    def holds_itself(self) -> bool:
+        """The stack holds its own weight with something to spare (capacity > 0)."""
+        return self.payload_capacity_kg > 0
+
+    @property
+    def reaches(self) -> bool:
+        """Every coverage condition of Eq. 4 (and T_NC in R) holds: reach is fine."""
+        t = self.tolerance
+        return (self.coverage_T_in_A >= t
+                and (self.coverage_TC_in_C is None or self.coverage_TC_in_C >= t)
+                and (self.coverage_TNC_in_R is None or self.coverage_TNC_in_R >= t))
 
     @property
     def w_max(self) -> float:
@@ -107,8 +128,8 @@ class Candidate:
             gap += max(0.0, self.tolerance - self.coverage_TNC_in_R)
         if self.coverage_TC_in_C is not None:
             gap += max(0.0, self.tolerance - self.coverage_TC_in_C)
-        if self.payload_margin_kg < 0:
-            gap += -self.payload_margin_kg / max(self.payload_required_kg, 1e-9)
+        if self.payload_margin_kg < 0 or not self.holds_itself:
+            gap += max(-self.payload_margin_kg, 1e-3) / max(self.payload_required_kg, 1e-3)
         return gap
 
     @property
@@ -131,6 +152,8 @@ class Candidate:
                 "coverage_TNC_in_R": _r(self.coverage_TNC_in_R),
                 "coverage_TNC_in_ENV": _r(self.coverage_TNC_in_ENV),
                 "payload_capacity_kg": _r(self.payload_capacity_kg),
+                "payload_safety_factor": _r(self.safety_factor),
+                "payload_allowed_kg": _r(self.payload_allowed_kg),
                 "payload_margin_kg": _r(self.payload_margin_kg),
                 "w_C": _r(self.w_C), "w_EV": _r(self.w_EV), "w_ENV": _r(self.w_ENV),
                 "borderline": self.borderline}
@@ -249,7 +272,8 @@ class Evaluator:
             separation=sep, payload_capacity_kg=stack_capacity(specs),
             payload_required_kg=self.payload_required, weight_kg=worn_mass(specs),
             w_C=float(ratios["w_C"]), w_EV=float(ratios["w_EV"]), w_ENV=float(ratios["w_ENV"]),
-            per_region=per_region, tolerance=self.tol)
+            per_region=per_region, tolerance=self.tol,
+            safety_factor=self.spec.constraints.payload_safety_factor)
         cand.failures = self._failures(cand, names)
         w = self.spec.preferences.weights
         cand.cost = (w.modules * cand.n + w.weight_kg * cand.weight_kg
@@ -265,7 +289,9 @@ class Evaluator:
         """Cheap feasibility test for the repositioning search (payload first, then the
         coverages on the given, fewer samples). A candidate that passes is re-evaluated
         in full."""
-        if stack_capacity(self.specs(modules)) < self.payload_required:
+        cap = stack_capacity(self.specs(modules))
+        sf = self.spec.constraints.payload_safety_factor
+        if cap <= 0 or cap / sf < self.payload_required:
             return False
         ws = self.workspace(placement, modules)
         member = self.membership(ws, pts_W)
@@ -294,9 +320,14 @@ class Evaluator:
             worst = [f"{nm} {c.per_region[nm]['R']:.1%}" for nm, cl in zip(names, self._coll)
                      if not cl and c.per_region[nm]["R"] < tol]
             out.append(f"T_NC in R: {c.coverage_TNC_in_R:.1%} < {tol:.0%} ({', '.join(worst)})")
-        if c.payload_margin_kg < 0:
-            out.append(f"payload: needs {c.payload_required_kg:.2f} kg, capacity "
-                       f"{c.payload_capacity_kg:.2f} kg (short by {-c.payload_margin_kg:.2f} kg)")
+        if not c.holds_itself:
+            out.append(f"payload: the stack cannot hold its own weight (capacity "
+                       f"{c.payload_capacity_kg:.2f} kg at the tip, Fig. S7 pose)")
+        elif c.payload_margin_kg < 0:
+            out.append(f"payload: needs {c.payload_required_kg:.2f} kg, allowed "
+                       f"{c.payload_allowed_kg:.2f} kg = capacity {c.payload_capacity_kg:.2f} kg "
+                       f"/ safety factor {c.safety_factor:g} (short by "
+                       f"{-c.payload_margin_kg:.2f} kg)")
         return out
 
 

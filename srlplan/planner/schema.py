@@ -23,6 +23,8 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field,
                       ValidationInfo, field_validator, model_validator)
 
+from srlplan.modules.payload import DEFAULT_SAFETY_FACTOR
+
 
 def _not_bool(v: Any) -> Any:
     # YAML reads yes/no/true/false as booleans and pydantic would take them for 1/0:
@@ -203,6 +205,10 @@ class Constraints(_Strict):
         None, ge=1, le=12, description="Largest stack to consider; default: inventory total.")
     coverage_tolerance: Number = Field(0.99, gt=0, le=1,
                                        description="Coverage that counts as 'inside' (Eq. 4).")
+    payload_safety_factor: Number = Field(
+        DEFAULT_SAFETY_FACTOR, ge=1.0, le=10.0,
+        description="Modelled payload capacity / planned payload, >= 1 (default 1.25: twice the "
+                    "payload model's largest overestimate of Tab. S1; docs/modules.md).")
 
     @field_validator("placements")
     @classmethod
