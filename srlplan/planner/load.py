@@ -2,8 +2,9 @@
 
 The ``body`` field is read first (a structural validation pass names it when it
 is not a string), then the task is validated once with the body's placement
-names and the file's folder in the context, so an unknown placement, a bad
-mesh or an unknown module type is an error at its own line.
+names and the installed module kinds in the context, so an unknown placement or
+an unknown module type is an error at its own line; then every mesh region's file
+is read and checked (:func:`check_mesh_regions`), an error at the region's line.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ from typing import Any
 
 from srlplan.errors import SrlplanInputError
 from srlplan.io import read_yaml, validate
-from srlplan.planner.schema import DaySpec, TaskSpec
+from srlplan.planner.regions import check_mesh_file, check_mesh_size
+from srlplan.planner.schema import DaySpec, MeshShape, Region, TaskSpec
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,29 @@ def _check_sizes(spec: TaskSpec, source: str, root) -> None:
                                     _line(root, "regions", i, "shape", "points_m"))
 
 
+def check_mesh_regions(regions: list[Region], base_dir: Path, source: str, root) -> None:
+    """Every mesh region's file (relative to ``base_dir``) exists, loads, is a closed surface
+    of positive volume and, scaled, at least MIN_MESH_EXTENT_M across (srlplan.planner.regions;
+    trimesh is imported only when a mesh is read). The error names the region's field as
+    validation would (``regions.<i>.shape.mesh.file`` / ``regions.<i>.shape.mesh``)."""
+    for i, r in enumerate(regions):
+        if not isinstance(r.shape, MeshShape):
+            continue
+        where = ("regions", i, "shape", "mesh")
+        try:
+            check_mesh_file(base_dir / r.shape.file)
+        except ValueError as exc:
+            raise _located(source, root, (*where, "file"), exc) from None
+        try:
+            check_mesh_size(r.shape, base_dir)
+        except ValueError as exc:
+            raise _located(source, root, where, exc) from None
+
+
+def _located(source: str, root, loc: tuple, exc: ValueError) -> SrlplanInputError:
+    return SrlplanInputError(source, ".".join(map(str, loc)), str(exc), _line(root, *loc))
+
+
 def load_task_data(data: Any, root, source: str, base_dir: Path) -> LoadedTask:
     """Validate parsed YAML ``data`` as a task (see :func:`load_task`)."""
     from srlplan.body import load_body
@@ -106,8 +131,8 @@ def load_task_data(data: Any, root, source: str, base_dir: Path) -> LoadedTask:
                                     f"{exc.message}", _line(root, "body")) from None
         raise   # an error inside a body file names that file
     spec = validate(TaskSpec, data, source, root,
-                    context={"module_kinds": kinds, "placements": list(body.placements),
-                             "base_dir": base_dir})
+                    context={"module_kinds": kinds, "placements": list(body.placements)})
+    check_mesh_regions(spec.regions, base_dir, source, root)
     _check_sizes(spec, source, root)
     return LoadedTask(spec=spec, source=source, base_dir=base_dir, body=body)
 

@@ -21,6 +21,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from srlplan.control.config import ControllerConfig
+from srlplan.errors import SrlplanInputError
+from srlplan.io import read_yaml, validate
+from srlplan.planner.load import check_mesh_regions
 from srlplan.planner.schema import CylinderShape, Region
 
 
@@ -184,10 +187,13 @@ def write_plan(plan: Plan, path: str | Path) -> None:
 
 def load_plan(path: str | Path) -> Plan:
     """Read and validate a plan file (file:line:[field] errors)."""
-    from srlplan.io import load_model
-
     path = Path(path)
-    return load_model(Plan, path, context={"base_dir": path.parent})
+    data, root = read_yaml(path)
+    if data is None:
+        raise SrlplanInputError(str(path), "", "file is empty; expected a YAML mapping")
+    plan = validate(Plan, data, str(path), root)
+    check_mesh_regions(plan.regions, path.parent, str(path), root)
+    return plan
 
 
 def plan_json_schema() -> dict[str, Any]:

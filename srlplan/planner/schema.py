@@ -9,15 +9,15 @@ The region frame is ``wearer`` (the wearer frame W of docs/architecture.md) or
 ``task`` (the world frame of the task; the wearer's ``stance`` in it, T_TW =
 translation + yaw, maps W into T). Without a stance the two frames coincide.
 
-Validation that needs the body (placement names) or the file's folder (mesh
-files) reads them from the pydantic validation context: ``{"placements":
-[...], "base_dir": Path, "module_kinds": [...]}``; see :mod:`srlplan.planner.load`.
+Validation that needs the body (placement names) or the installed module kinds
+reads them from the pydantic validation context: ``{"placements": [...],
+"module_kinds": [...]}``; see :mod:`srlplan.planner.load`. Mesh files are read
+by the loaders, never by these models (srlplan.planner.regions, trimesh).
 """
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field,
@@ -96,7 +96,9 @@ class MeshShape(_Strict):
 
     ``file`` is relative to the task file. The mesh must exist, load and be
     watertight with a positive volume, and once scaled be at least
-    ``MIN_MESH_EXTENT_M`` across in every direction (checked at load time).
+    ``MIN_MESH_EXTENT_M`` across in every direction: checked when a task or plan
+    file is loaded (:func:`srlplan.planner.load.check_mesh_regions`), not by this
+    data model, which reads no files.
     """
 
     type: Literal["mesh"]
@@ -104,28 +106,6 @@ class MeshShape(_Strict):
     scale: PositiveFloat = Field(1.0, description="Uniform scale applied to the mesh [-].")
     xyz_m: Vec3 = Field((0.0, 0.0, 0.0), description="Translation of the mesh [m].")
     rpy_deg: Vec3 = Field((0.0, 0.0, 0.0), description="Rotation of the mesh [deg].")
-
-    @field_validator("file")
-    @classmethod
-    def _mesh_ok(cls, v: str, info: ValidationInfo) -> str:
-        ctx = info.context or {}
-        base = ctx.get("base_dir")
-        if base is None:
-            return v
-        from srlplan.planner.regions import check_mesh_file
-
-        check_mesh_file(Path(base) / v)  # raises ValueError with a clear message
-        return v
-
-    @model_validator(mode="after")
-    def _not_degenerate(self, info: ValidationInfo) -> "MeshShape":
-        base = (info.context or {}).get("base_dir")
-        if base is None:
-            return self
-        from srlplan.planner.regions import check_mesh_size
-
-        check_mesh_size(self, Path(base))
-        return self
 
 
 Shape = Annotated[Union[BoxShape, SphereShape, CylinderShape, PointsShape, MeshShape],
