@@ -175,6 +175,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-pink", action="store_true", help="skip the Pink peer")
     ap.add_argument("--json", type=Path, help="also write the results as JSON here")
     args = ap.parse_args(argv)
+    if not args.no_pink:
+        try:
+            import daqp  # noqa: F401 - the bench extra, only for the Pink peer
+            import pink  # noqa: F401
+        except ImportError as exc:
+            print(f"benchmarks/qp.py: the Pink peer needs {exc.name}, from the bench extra: "
+                  "pip install -e '.[bench]' (or --no-pink to time srlplan's QP alone)",
+                  file=sys.stderr)
+            return 2
     results = []
     header = f"{'n':>3} {'joints':>6} {'plugin':>8} {'median ms':>10} {'p99 ms':>8} " \
              f"{'cpu p99':>8} {'pink ms':>8} {'pink p99':>8} {'ratio':>6}  status"

@@ -9,6 +9,7 @@ failure never leaves a half-written file.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import reprlib
 import tempfile
@@ -235,6 +236,19 @@ def load_model(model: type[M], path: str | Path, context: dict | None = None) ->
     return validate(model, data, str(path), root, context)
 
 
+def _umask() -> int:
+    """The process's umask, read without changing it (Linux: /proc/self/status), else by
+    setting and restoring it."""
+    with contextlib.suppress(OSError, ValueError), \
+            open("/proc/self/status", encoding="ascii") as fh:
+        for line in fh:
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_write_bytes`)."""
     atomic_write_bytes(path, text.encode("utf-8"))
@@ -247,6 +261,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; a new file respects the umask
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()

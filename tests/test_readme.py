@@ -28,3 +28,36 @@ def test_ci_runs_the_readme_commands_and_they_install_every_example_plugin():
     assert ".[dev]" in editable
     ci = (ROOT / ".ci" / "run").read_text()
     assert "python -m venv" in ci and RULE in ci
+
+
+def _session_lines() -> list[str]:
+    """The indented lines of the README's 'A session from task to arm' block."""
+    lines = (ROOT / "README.md").read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("A session from task to arm"))
+    block = []
+    for line in lines[start + 2:]:
+        if not line.startswith("    "):
+            break
+        block.append(line[4:])
+    return block
+
+
+def test_readme_session_runs_as_printed(tmp_path):
+    """The README's session, line for line in bash, in a copy of tasks/; only the link path
+    (so parallel runs do not collide) and the run durations (10 s -> 1 s) are changed."""
+    import shutil
+
+    lines = _session_lines()
+    assert any("emulate --plan plan.yaml" in line for line in lines)
+    shutil.copytree(ROOT / "tasks", tmp_path / "tasks")
+    link = tmp_path / "robogami"
+    script = "\n".join(["set -e"] + [line.replace("/tmp/robogami", str(link))
+                                     .replace("--duration 10", "--duration 1") for line in lines])
+    proc = subprocess.run(["bash", "-c", script], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=600, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "Wear the arm on the chest with n = 2" in proc.stdout
+    assert proc.stdout.count("stopped by duration") == 2, proc.stdout[-3000:]
+    assert f"--port {link}" in proc.stderr   # emulate --plan printed the matching run command
+    assert "emulating 2 modules (strong, strong)" in proc.stderr
+    assert (tmp_path / "plan.run.jsonl").is_file()

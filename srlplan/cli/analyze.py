@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 from typing import Optional
 
 import typer
@@ -117,6 +118,10 @@ def analyze_command(
         raise SrlplanInputError("<cli>", "--method", f"unknown method {method!r}; expected one of "
                                 f"{', '.join(METHODS)}")
     ns = parse_modules(modules, MAX_MODULES)
+    if Path(body).is_file():
+        from srlplan.cli.files import check_file_kind
+
+        check_file_kind(body, ("body",), "analyze --body")
     spec = load_body(body)
     names = parse_placements(placements, spec)
     if view is not None and not view.lower().endswith((".glb", ".html", ".htm")):
@@ -140,11 +145,13 @@ def analyze_command(
     if plot is not None:
         from srlplan.workspace.plots import write_plots
 
-        write_plots(result, plot)
+        paths = write_plots(result, plot)
+        typer.echo("figures written: " + ", ".join(str(p) for p in paths), err=True)
     if ws is not None:
         from srlplan.workspace.plots import write_view
 
         write_view(ws, view)
+        typer.echo(f"3-D view written: {view} ({names[0]}, n = {max(ns)})", err=True)
     if as_json:
         typer.echo(json.dumps(result.as_dict()))
     else:

@@ -21,8 +21,11 @@ from srlplan.errors import SrlplanInputError
 
 @app.command()
 def emulate(
-    modules: int = typer.Option(3, "--modules", "-n", min=1, max=12,
-                                help="Number of modules (3 motors each)."),
+    plan: Path = typer.Option(None, "--plan",
+                              help="Take the arm (module kinds, base first) from this plan file "
+                                   "and print the matching `srlplan run` command."),
+    modules: int = typer.Option(None, "--modules", "-n", min=1, max=12,
+                                help="Number of modules (3 motors each; default 3, all strong)."),
     kinds: str = typer.Option("", "--kinds",
                               help="Module kinds, comma-separated, base first (overrides "
                                    "--modules; default: all strong)."),
@@ -64,7 +67,19 @@ def emulate(
     from srlplan.backends.hardware.sim import WearerProfile
     from srlplan.io import load_model
 
-    kind_list = [k.strip() for k in kinds.split(",") if k.strip()] if kinds else ["strong"] * modules
+    if plan is not None:
+        from srlplan.cli.files import check_file_kind
+        from srlplan.planner.plan import load_plan
+
+        if kinds or modules is not None:
+            raise SrlplanInputError("<cli>", "--plan", "give --plan or --modules/--kinds, not "
+                                    "both (the plan says which modules the arm has)")
+        check_file_kind(plan, ("plan",), "emulate --plan")
+        kind_list = list(load_plan(plan).chosen.modules)
+    elif kinds:
+        kind_list = [k.strip() for k in kinds.split(",") if k.strip()]
+    else:
+        kind_list = ["strong"] * (3 if modules is None else modules)
     if joystick in ("sine", "still", "none"):
         script = JoystickScript(kind=joystick)
     else:
@@ -101,6 +116,9 @@ def emulate(
                + (", no IMU" if no_imu else f", IMU on the {'plan' if plan else placement} "
                   f"mount, wearer {profile.kind}")
                + "; Ctrl-C to stop", err=True)
+    if plan is not None:
+        typer.echo(f"run the plan on it: srlplan run {plan} --hardware robogami-serial "
+                   f"--port {link if link else slave}", err=True)
 
     def _terminate(signum, frame):  # SIGTERM: stop like Ctrl-C
         raise KeyboardInterrupt

@@ -13,8 +13,28 @@ import typer
 
 from srlplan.errors import SrlplanError, SrlplanInputError
 
-app = typer.Typer(no_args_is_help=True, add_completion=False,
+# Help is plain text (rich_markup_mode=None): our help strings carry units and lists in
+# brackets ("[ms]", "[deg]", "[[t, a1, a2, a3] deg]") that rich markup would swallow, and
+# plain click help shows a flag as "--json", not "--json <bool>".
+app = typer.Typer(no_args_is_help=True, add_completion=False, rich_markup_mode=None,
                   help="Plan and run reconfigurable supernumerary robotic limbs.")
+
+
+def _version(value: bool) -> None:
+    if value:
+        from importlib.metadata import version
+
+        typer.echo(f"srlplan {version('srlplan')}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", is_eager=True, callback=_version,
+                                 help="Print the installed srlplan version and exit."),
+) -> None:
+    """Plan and run reconfigurable supernumerary robotic limbs (Mete et al.): `srlplan solve
+    TASK.yaml --out plan.yaml`, then `srlplan run plan.yaml`."""
 
 # Each command module registers itself on ``app`` when imported.
 _COMMANDS = ("analyze", "solve", "schema", "run", "experiment", "emulate", "plugins")

@@ -48,10 +48,18 @@ def run(
                                        "possible (simulation only)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
-    """Run a plan on a hardware backend and print a summary."""
+    """Run a plan on a hardware backend and print a summary.
+
+    Every tick is logged by default to PLAN.run.jsonl beside the plan file (for
+    plan.yaml: plan.run.jsonl, about 0.3 MB per second of loop time); --log FILE
+    writes it elsewhere, --no-log not at all. The summary's last line says where.
+    """
     from srlplan.compose import hardware_class, parse_options, run_plan
     from srlplan.control.runtime import EXIT_CODES
     from srlplan.errors import SrlplanInputError
+    from srlplan.cli.files import check_file_kind
+
+    check_file_kind(plan, ("plan",), "run")
 
     if not realtime and hardware != "sim":
         if "simulated" not in hardware_class(hardware).capabilities:

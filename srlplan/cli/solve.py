@@ -356,6 +356,10 @@ def _print_day(dp, sols, console) -> None:
                 f"{i}. {s.task}: {s.candidate.label()}, {s.candidate.choice.autonomy} ({ch})")))
     else:
         console.print(t)
+    console.print(Text("change: what to do before the task: 'set up' the first configuration; "
+                       "'move' the arm to another placement; -k / +k take k modules off / add k "
+                       f"(cost {dp.cost:g}: placement moves and module changes, weighted by the "
+                       "day file's costs)", style="dim"))
 
 
 @app.command("solve")
@@ -370,16 +374,17 @@ def solve_command(
     """Choose placement, module stack and level of autonomy for a task (paper Eq. 4)."""
     from srlplan.errors import SrlplanInputError
     from srlplan.io import read_yaml
-    from srlplan.planner.load import is_day_file, is_plan_file, load_task_data
+    from srlplan.planner.load import is_day_file, load_task_data
 
     if out is not None and out.is_dir():
         raise SrlplanInputError("<cli>", "--out", f"{out} is a directory; expected a file path")
+    from srlplan.cli.files import expect_kind
+
     data, root = read_yaml(path)
+    expect_kind(path, data, ("day",) if day else ("task", "day"), "solve")
     if day or is_day_file(data):
         _solve_day(path, as_json, out, (data, root))
         return
-    if is_plan_file(data):
-        raise SrlplanInputError(str(path), "", "this is a plan file, not a task file")
     from srlplan.planner.solver import solve
 
     loaded = load_task_data(data, root, str(path), path.parent)
@@ -423,6 +428,9 @@ def _solve_day(path: Path, as_json: bool, out: Optional[Path], parsed) -> None:
         obj["tasks"] = [s.to_json() for s in sols]
         typer.echo(json.dumps(obj))
     else:
-        _print_day(dp, sols, _console())
+        console = _console()
+        _print_day(dp, sols, console)
+        if out is not None and not dp.infeasible:
+            console.print(f"day plan written to {out} (one plan per task, in order)")
     if dp.infeasible:
         raise typer.Exit(1)

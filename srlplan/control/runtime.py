@@ -122,6 +122,7 @@ class RunSummary:
     stopped_by: str = "duration"
     error: str | None = None
     log: str | None = None
+    realtime: bool = True  # False: lockstep (as fast as possible), no deadlines to overrun
 
     def as_dict(self) -> dict:
         return jsonable({k: getattr(self, k) for k in self.__dataclass_fields__})
@@ -132,7 +133,8 @@ class RunSummary:
         lines = [
             f"ticks: {self.ticks} ({self.sim_time_s:.2f} s loop time, {self.wall_time_s:.2f} s "
             f"wall), stopped by {self.stopped_by}" + (f": {self.error}" if self.error else ""),
-            f"deadline overruns: {self.overruns}",
+            (f"deadline overruns: {self.overruns}" if self.realtime else
+             "deadline overruns: none possible (lockstep: the loop does not run against the clock)"),
             f"solve time: median {ms(self.solve_time_median_s)}, p99 {ms(self.solve_time_p99_s)}; "
             f"tick median {ms(self.tick_time_median_s)}",
             "max task error: " + (", ".join(f"{k} {v:.4g}" for k, v in
@@ -263,7 +265,7 @@ class Runtime:
 
     def _run(self) -> RunSummary:
         hw, iface, log = self.hardware, self.interface, self.log
-        summary = RunSummary(log=str(log.path) if log else None)
+        summary = RunSummary(log=str(log.path) if log else None, realtime=self.realtime)
         solve_times: list[float] = []
         tick_times: list[float] = []
         events = Counter()
@@ -326,7 +328,7 @@ class Runtime:
                 state = hw.read()
                 self._note_state(state)
                 tick_time = time.perf_counter() - t_start
-                overrun = tick_time > self.dt
+                overrun = self.realtime and tick_time > self.dt  # lockstep has no deadlines
                 if self.realtime and not state.fault:   # a fault is handled at once, not slept on
                     deadline += self.dt
                     delay = deadline - time.perf_counter()
