@@ -45,19 +45,29 @@ def _session_lines() -> list[str]:
 def test_readme_session_runs_as_printed(tmp_path):
     """The README's session, line for line in bash, in a copy of tasks/; only the link path
     (so parallel runs do not collide) and the run durations (10 s -> 1 s) are changed."""
+    import re
     import shutil
 
     lines = _session_lines()
     assert any("emulate --plan plan.yaml" in line for line in lines)
-    shutil.copytree(ROOT / "tasks", tmp_path / "tasks")
-    link = tmp_path / "robogami"
-    script = "\n".join(["set -e"] + [line.replace("/tmp/robogami", str(link))
-                                     .replace("--duration 10", "--duration 1") for line in lines])
-    proc = subprocess.run(["bash", "-c", script], cwd=tmp_path, capture_output=True, text=True,
-                          timeout=600, stdin=subprocess.DEVNULL)
+    for attempt in range(2):
+        work = tmp_path / f"attempt{attempt}"
+        shutil.copytree(ROOT / "tasks", work / "tasks")
+        link = work / "robogami"
+        # set -e stops at the first failing line; the trap ends the emulator then too
+        script = "\n".join(["set -e", "trap 'kill $(jobs -p) 2>/dev/null || true' EXIT"] + [line.replace("/tmp/robogami", str(link))
+                                         .replace("--duration 10", "--duration 1") for line in lines])
+        proc = subprocess.run(["bash", "-c", script], cwd=work, capture_output=True, text=True,
+                              timeout=600, stdin=subprocess.DEVNULL)
+        # Once more only if it failed while the emulator process itself was descheduled
+        # > 20 ms (a loaded machine; as in tests/test_serial_e2e.py): the host's stale-state
+        # check trips then, as it must.
+        gap = re.search(r"max loop gap ([0-9.]+) ms", proc.stderr)
+        if proc.returncode == 0 or attempt or gap is None or float(gap.group(1)) <= 20.0:
+            break
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "Wear the arm on the chest with n = 2" in proc.stdout
     assert proc.stdout.count("stopped by duration") == 2, proc.stdout[-3000:]
     assert f"--port {link}" in proc.stderr   # emulate --plan printed the matching run command
     assert "emulating 2 modules (strong, strong)" in proc.stderr
-    assert (tmp_path / "plan.run.jsonl").is_file()
+    assert (work / "plan.run.jsonl").is_file()
