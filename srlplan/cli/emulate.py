@@ -22,8 +22,9 @@ from srlplan.errors import SrlplanInputError
 @app.command()
 def emulate(
     plan: Path = typer.Option(None, "--plan",
-                              help="Take the arm (module kinds, base first) from this plan file "
-                                   "and print the matching `srlplan run` command."),
+                              help="Take the arm (module kinds, base first) and the mount pose "
+                                   "(chosen.mount_pose) from this plan file and print the "
+                                   "matching `srlplan run` command."),
     modules: int = typer.Option(None, "--modules", "-n", min=1, max=12,
                                 help="Number of modules (3 motors each; default 3, all strong)."),
     kinds: str = typer.Option("", "--kinds",
@@ -45,9 +46,6 @@ def emulate(
     wearer: str = typer.Option("static", "--wearer",
                                help="Wearer the mount IMU follows: static, fig5b (the paper's "
                                     "Fig. 5B pitch then roll) or a YAML file (WearerProfile)."),
-    plan: Path = typer.Option(None, "--plan",
-                              help="Take the mount pose from this plan's chosen.mount_pose "
-                                   "(default: --placement on --body)."),
     placement: str = typer.Option("chest", "--placement",
                                   help="Placement of the mount on the body, when no --plan."),
     body: str = typer.Option("average", "--body", help="Body of --placement."),
@@ -75,7 +73,8 @@ def emulate(
             raise SrlplanInputError("<cli>", "--plan", "give --plan or --modules/--kinds, not "
                                     "both (the plan says which modules the arm has)")
         check_file_kind(plan, ("plan",), "emulate --plan")
-        kind_list = list(load_plan(plan).chosen.modules)
+        chosen = load_plan(plan).chosen
+        kind_list = list(chosen.modules)
     elif kinds:
         kind_list = [k.strip() for k in kinds.split(",") if k.strip()]
     else:
@@ -99,9 +98,7 @@ def emulate(
         profile = load_model(WearerProfile, wpath)
     imu: dict = {"present": not no_imu, "wearer": profile, "placement": placement, "body": body}
     if plan is not None:
-        from srlplan.planner import load_plan
-
-        imu["mount_pose"] = [list(map(float, r)) for r in load_plan(plan).chosen.mount_pose]
+        imu["mount_pose"] = [list(map(float, r)) for r in chosen.mount_pose]
     emu = DeviceEmulator(modules=kind_list, watchdog_ms=watchdog_ms, joystick=script,
                          initial_theta_deg=initial_deg, imu=imu, payload_kg=payload_kg,
                          gravity=gravity, truth_log=None if truth_log is None else str(truth_log))
