@@ -54,3 +54,13 @@ class SrlplanInputError(SrlplanError):
 
 class HardwareFault(SrlplanError):
     """A hardware backend reported a fault; the arm holds or stops."""
+
+
+class PluginContractError(SrlplanError):
+    """A plugin returned something its protocol does not allow (docs/plugins.md): the
+    message names the plugin, the method and what was expected; the run stops safely.
+    ``role``: which part broke it (``"hardware"``, ``"interface"``, ...)."""
+
+    def __init__(self, role: str, message: str):
+        super().__init__(message)
+        self.role = role

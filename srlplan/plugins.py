@@ -22,9 +22,10 @@ per entry point with its distribution, version, status and, for a plugin that
 fails to import or does not pass its check, the reason: one broken plugin is a
 line in a listing, never a crash of the host (the npe2 / stevedore pattern).
 
-Two distributions registering the same name in one group: the first found on
-``sys.path`` wins (it is what :func:`load` returns) and the others are listed
-with status ``"error"`` naming the winner.
+Two distributions registering the same name in one group: srlplan's own entry
+point wins (a third-party package cannot take over a built-in name), else the
+first found on ``sys.path``; the winner is what :func:`load` returns, and the
+others are listed with status ``"error"`` naming the winner.
 """
 
 from __future__ import annotations
@@ -51,6 +52,8 @@ KINDS: dict[str, str] = {
     "observers": "observer",
 }
 Status = Literal["ok", "error", "not-loaded"]
+#: The distribution whose entry points are the built-ins (they win every name clash).
+BUILTIN_DISTRIBUTION = "srlplan"
 #: What a kind's check is: the reason an object is not a plugin of that kind, or ``None``.
 Check = Callable[[Any], "str | None"]
 
@@ -108,21 +111,30 @@ def _scan(group_name: str, search_path: tuple[str, ...]) -> tuple[EntryPoint, ..
 
 
 def _all_entry_points(kind: str) -> list[tuple[EntryPoint, str | None]]:
-    """Entry points of ``kind`` in sys.path order, each with the winner's package
-    when its name is shadowed (else ``None``); exact duplicates (the same
-    distribution found twice on sys.path) are dropped."""
-    seen: dict[str, tuple[str, str | None]] = {}
-    out: list[tuple[EntryPoint, str | None]] = []
+    """Entry points of ``kind`` in sys.path order, each with the winner's package when
+    its name is taken by another distribution (else ``None``); exact duplicates (the same
+    distribution found twice on sys.path) are dropped.
+
+    The winner of a name: srlplan's own entry point (a built-in cannot be taken over by a
+    third-party package), else the first found on ``sys.path``.
+    """
+    by_name: dict[str, list[EntryPoint]] = {}
+    order: list[EntryPoint] = []
     for ep in _scan(group(kind), tuple(sys.path)):
         package, _ = _dist_of(ep)
-        if ep.name in seen:
-            value, first_pkg = seen[ep.name]
-            if value == ep.value and first_pkg == package:
-                continue
-            out.append((ep, first_pkg or "<unknown>"))
+        same = by_name.setdefault(ep.name, [])
+        if any(o.value == ep.value and _dist_of(o)[0] == package for o in same):
             continue
-        seen[ep.name] = (ep.value, package)
-        out.append((ep, None))
+        same.append(ep)
+        order.append(ep)
+    winners = {}
+    for name, eps in by_name.items():
+        builtin = [ep for ep in eps if _dist_of(ep)[0] == BUILTIN_DISTRIBUTION]
+        winners[name] = builtin[0] if builtin else eps[0]
+    out: list[tuple[EntryPoint, str | None]] = []
+    for ep in order:
+        win = winners[ep.name]
+        out.append((ep, None if ep is win else (_dist_of(win)[0] or "<unknown>")))
     return out
 
 
@@ -225,8 +237,10 @@ def discover(import_all: bool = True, kinds: tuple[str, ...] = tuple(KINDS),
             status: Status = "not-loaded"
             error, obj = None, None
             if shadowed_by is not None:
+                why = " (built-in names cannot be taken over)" \
+                    if shadowed_by == BUILTIN_DISTRIBUTION else ""
                 status, error = "error", (f"name {ep.name!r} is already registered by "
-                                          f"{shadowed_by}; this one is never loaded")
+                                          f"{shadowed_by}{why}; this one is never loaded")
             elif import_all:
                 obj, error = _load_checked(ep, checks.get(kind))
                 status = "error" if error else "ok"

@@ -133,13 +133,44 @@ def test_protocol_misfits_are_errors_with_reasons(third_party):
     assert needs.status == "error" and "no required arguments" in needs.error
 
 
-def test_name_clash_first_wins_and_shadow_is_listed(third_party):
+def test_name_clash_builtin_wins_and_shadow_is_listed(third_party):
     strong = _by_name(plugins.discover(checks=CHECKS), "modules", "strong")
     packages = {r.package: r for r in strong}
     assert set(packages) == {"srlplan", "broken-plugins"}
-    # sys.path order: the tmp dir was prepended, so the third-party one wins
-    assert packages["broken-plugins"].status == "error"  # FAKE_STRONG = None is no ModuleSpec
-    assert "already registered" in packages["srlplan"].error
+    # the third-party dist is first on sys.path (prepended), yet the built-in wins
+    assert packages["srlplan"].status == "ok" and packages["srlplan"].error is None
+    assert packages["broken-plugins"].status == "error"
+    assert "already registered by srlplan (built-in names cannot be taken over)" in \
+        packages["broken-plugins"].error
+    assert load_module_spec("strong") is not None and plugins.load("modules", "strong") is STRONG
+
+
+def test_name_clash_between_third_parties_is_first_on_sys_path(tmp_path, monkeypatch):
+    for i, dist in enumerate(("first-dist", "second-dist")):
+        root = tmp_path / dist
+        _fake_dist(root, dist, f"""
+            [srlplan.modules]
+            tiny = srlplan_test_tiny_{i}:TINY
+            """, {f"srlplan_test_tiny_{i}": f"""
+            from srlplan.modules.types import ModuleSpec
+            TINY = ModuleSpec(kind="tiny", mass=0.{i + 1}, motor_stall_torque=0.3, motor_mass=0.01)
+            """})
+    monkeypatch.syspath_prepend(str(tmp_path / "second-dist"))
+    monkeypatch.syspath_prepend(str(tmp_path / "first-dist"))    # first on sys.path
+    recs = {r.package: r for r in _by_name(plugins.discover(checks=CHECKS), "modules", "tiny")}
+    assert recs["first-dist"].status == "ok"
+    assert "already registered by first-dist; this one is never loaded" in recs["second-dist"].error
+    assert load_module_spec("tiny").mass == 0.1
+
+
+def test_cli_shows_the_clash_with_a_builtin(third_party, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "400")  # one line per row: the error is not folded
+    proc = _run_cli("plugins", "--json", "--kind", "modules", extra_path=third_party)
+    rows = [r for r in json.loads(proc.stdout)["plugins"] if r["name"] == "strong"]
+    assert {(r["package"], r["status"]) for r in rows} == {("srlplan", "ok"),
+                                                           ("broken-plugins", "error")}
+    table = _run_cli("plugins", "--kind", "modules", extra_path=third_party)
+    assert "already registered by srlplan (built-in names cannot be taken over)" in table.stdout
 
 
 def test_failing_module_factory_is_an_input_error(third_party):

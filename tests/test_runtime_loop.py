@@ -14,7 +14,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from srlplan.backends.base import InterfaceCommand, JointState
+from srlplan.backends.base import InterfaceCommand, JointState, interface_command_problem
 from srlplan.control.config import default_controller_config, joint_limit_arrays
 from srlplan.control.qp import QPController
 from srlplan.compose import JsonlLog, build_hardware, parse_options
@@ -134,7 +134,14 @@ def test_random_interface_input_never_leaves_the_limits(qp, cmds, seed):
     iface = Scripted(cmds)
     summary, records, hw, rt = _run(qp, iface, duration=len(cmds) * DT,
                                 servo={"seed": seed}, initial_theta_deg=float(6 + seed * 1.5))
-    assert summary.ticks == len(cmds) and summary.stopped_by == "duration"
+    # a command that breaks the InterfaceCommand contract (unknown kind or frame, a
+    # missing or wrong-size field) stops the run at once; NaN and huge values do not
+    breach = next((k for k, c in enumerate(cmds) if interface_command_problem(c, 6)), None)
+    if breach is None:
+        assert summary.ticks == len(cmds) and summary.stopped_by == "duration"
+    else:
+        assert summary.ticks == breach and summary.stopped_by == "plugin"
+        assert "interface plugin 'scripted': read() broke its contract" in summary.error
     _assert_safe(records, np.full(6, np.radians(6 + seed * 1.5)))
     assert iface.calls == ["configure", "activate", "deactivate"]
     # the loop drove the hardware's lifecycle: deactivated (holding), then cleaned up

@@ -170,3 +170,69 @@ def check_hardware_plugin(obj: Any) -> str | None:
 def check_interface_plugin(obj: Any) -> str | None:
     """Why ``obj`` is not an interface plugin (see :class:`InterfaceBackend`)."""
     return plugins.check_class_implements(obj, InterfaceBackend, _BACKEND_ATTRIBUTES)
+
+
+# ------------------------------------------------------------- what a plugin returns (run time)
+def _array_problem(value: Any, shape: tuple[int, ...], name: str) -> str | None:
+    """Why ``value`` is not a real numeric array of ``shape`` (``None`` when it is). Values
+    may be non-finite: NaN is bad data the safety filter holds on, not a contract breach."""
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return f"{name} must be numbers of shape {shape}, got {type(value).__name__}"
+    if a.shape != shape:
+        return f"{name} must have shape {shape}, got {a.shape}"
+    return None
+
+
+#: The fields an InterfaceCommand of each kind must carry (others may be None).
+REQUIRED_FIELDS: dict[str, tuple[str, ...]] = {
+    "hold": (), "ee_pose": ("ee_position",), "ee_velocity": (),
+    "joint_position": ("joint_position",), "joint_velocity": ("joint_velocity",)}
+
+
+def interface_command_problem(cmd: Any, n_motors: int) -> str | None:
+    """Why ``cmd`` breaks the :class:`InterfaceCommand` contract for an arm of ``n_motors``
+    motors; ``None`` when it keeps it: an InterfaceCommand, a known ``kind`` and ``frame``,
+    the kind's required fields present, every array field of its size (positions and
+    velocities (3,), ``ee_rotation`` (3, 3), joint fields (n_motors,)), ``meta`` a dict."""
+    if not isinstance(cmd, InterfaceCommand):
+        return f"expected an InterfaceCommand, got {type(cmd).__name__}"
+    if cmd.kind not in REQUIRED_FIELDS:
+        return f"kind must be one of {', '.join(REQUIRED_FIELDS)}, got {cmd.kind!r}"
+    if cmd.frame not in ("world", "base"):
+        return f"frame must be 'world' or 'base', got {cmd.frame!r}"
+    for name in REQUIRED_FIELDS[cmd.kind]:
+        if getattr(cmd, name) is None:
+            return f"a {cmd.kind} command needs {name}"
+    shapes = {"ee_position": (3,), "ee_rotation": (3, 3), "ee_linear_velocity": (3,),
+              "ee_angular_velocity": (3,), "joint_position": (n_motors,),
+              "joint_velocity": (n_motors,)}
+    for name, shape in shapes.items():
+        value = getattr(cmd, name)
+        if value is not None and (problem := _array_problem(value, shape, name)):
+            return problem
+    if not isinstance(cmd.meta, dict):
+        return f"meta must be a dict, got {type(cmd.meta).__name__}"
+    return None
+
+
+def joint_state_problem(state: Any, n_motors: int) -> str | None:
+    """Why ``state`` breaks the :class:`JointState` contract for ``n_motors`` motors; ``None``
+    when it keeps it: a JointState, ``t`` a finite number, ``theta``/``dtheta`` (n_motors,),
+    ``mount`` None or (4, 4), ``joystick`` None or (3,), ``fault`` None or a string."""
+    if not isinstance(state, JointState):
+        return f"expected a JointState, got {type(state).__name__}"
+    if isinstance(state.t, bool) or not isinstance(state.t, (int, float, np.floating, np.integer)) \
+            or not np.isfinite(state.t):
+        return f"t must be a finite number [s], got {state.t!r}"
+    for name, shape in (("theta", (n_motors,)), ("dtheta", (n_motors,))):
+        if problem := _array_problem(getattr(state, name), shape, name):
+            return problem
+    for name, shape in (("mount", (4, 4)), ("joystick", (3,))):
+        value = getattr(state, name)
+        if value is not None and (problem := _array_problem(value, shape, name)):
+            return problem
+    if state.fault is not None and not isinstance(state.fault, str):
+        return f"fault must be None or a string, got {type(state.fault).__name__}"
+    return None

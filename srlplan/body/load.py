@@ -36,8 +36,12 @@ def make_body(name: str, params: dict[str, Any] | None = None, *, source: str = 
             one), or a result that is not a BodySpec.
     """
     factory = plugins.load("bodies", name, check_body_plugin, source=source, field=field)
-    return plugins.call_factory("bodies", name, factory, params or {}, BodySpec,
+    body = plugins.call_factory("bodies", name, factory, params or {}, BodySpec,
                                 "rejected its parameters", source, field)
+    # validated again: a body made with model_construct (or changed after) skips the checks
+    return plugins.call_factory("bodies", name, BodySpec.model_validate,
+                                {"obj": body.model_dump()}, BodySpec,
+                                "returned a BodySpec that fails its checks", source, field)
 
 
 def load_body(ref: str | Path = "average", *, source: str = "<cli>", field: str = "body") -> BodySpec:

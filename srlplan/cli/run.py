@@ -78,5 +78,7 @@ def run(
         typer.echo(json.dumps(summary.as_dict(), indent=2))
     else:
         typer.echo(summary.format())
+    if summary.stopped_by == "plugin":        # one line naming the plugin and the method
+        typer.echo(f"error: {summary.error}", err=True)
     if summary.stopped_by in EXIT_CODES:
         raise typer.Exit(EXIT_CODES[summary.stopped_by])

@@ -17,6 +17,13 @@ opened); any other transition that raises leaves it in *error*, from where the
 runtime's fault path calls ``on_error`` and ``cleanup`` (ros2_control: a
 transition returning ERROR goes to error processing). Every state the part
 entered is kept in :attr:`Managed.history`.
+
+What a part returns is checked here, at the boundary (issue 11 item 7): the
+hardware's ``activate``/``read`` must give a :class:`JointState` of the arm's size,
+the interface's ``read`` an :class:`InterfaceCommand` of its kind's shape
+(:func:`srlplan.backends.base.joint_state_problem`, ``interface_command_problem``).
+A breach is a :class:`srlplan.errors.PluginContractError` naming the plugin, the
+method and what was expected; the runtime stops safely on it.
 """
 
 from __future__ import annotations
@@ -29,8 +36,10 @@ from srlplan.backends.base import (
     InterfaceCommand,
     JointCommand,
     JointState,
+    interface_command_problem,
+    joint_state_problem,
 )
-from srlplan.errors import HardwareFault
+from srlplan.errors import HardwareFault, PluginContractError, printable
 from srlplan.modules.arm import ArmModel
 
 LifecycleState = Literal["unconfigured", "inactive", "active", "error"]
@@ -52,6 +61,14 @@ class Managed:
         self.part, self.role = part, role
         self.state: LifecycleState = "unconfigured"
         self.history: list[str] = ["unconfigured"]
+        self.n_motors: int | None = None     # the arm's, from configure
+
+    def _checked(self, method: str, value: Any, problem: str | None) -> Any:
+        if problem is not None:
+            raise PluginContractError(self.role, f"{self.role} plugin {self.part.name!r}: "
+                                                 f"{method}() broke its contract: "
+                                                 f"{printable(problem, 300)}")
+        return value
 
     @property
     def label(self) -> str:
@@ -95,13 +112,16 @@ class ManagedHardware(Managed):
 
     def configure(self, arm: ArmModel) -> None:
         self.transition("configure", lambda: self.part.configure(arm))
+        self.n_motors = arm.n_motors
 
     def activate(self) -> JointState:
-        return self.transition("activate", self.part.activate)
+        state = self.transition("activate", self.part.activate)
+        return self._checked("activate", state, joint_state_problem(state, self.n_motors))
 
     def read(self) -> JointState:
         self._require("read", ("inactive", "active"))
-        return self.part.read()
+        state = self.part.read()
+        return self._checked("read", state, joint_state_problem(state, self.n_motors))
 
     def write(self, command: JointCommand) -> None:
         self._require("write", ("active",))
@@ -128,13 +148,15 @@ class ManagedInterface(Managed):
 
     def configure(self, arm: ArmModel, options: dict) -> None:
         self.transition("configure", lambda: self.part.configure(arm, options))
+        self.n_motors = arm.n_motors
 
     def activate(self, state: JointState) -> None:
         self.transition("activate", lambda: self.part.activate(state))
 
     def read(self, t: float, state: JointState) -> InterfaceCommand:
         self._require("read", ("active",))
-        return self.part.read(t, state)
+        cmd = self.part.read(t, state)
+        return self._checked("read", cmd, interface_command_problem(cmd, self.n_motors))
 
     def deactivate(self) -> None:
         self.transition("deactivate", self.part.deactivate)

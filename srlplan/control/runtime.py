@@ -42,14 +42,15 @@ import numpy as np
 from srlplan.backends.base import HardwareBackend, InterfaceBackend, InterfaceCommand, JointCommand, JointState
 from srlplan.control.lifecycle import ManagedHardware, ManagedInterface
 from srlplan.control.safety import SafetyFilter
-from srlplan.errors import HardwareFault, SrlplanInputError
+from srlplan.errors import HardwareFault, PluginContractError, SrlplanInputError
 from srlplan.modules.arm import ArmModel
 
 #: The signals that stop a run, all the same way, and the name each gives ``stopped_by``.
 STOP_SIGNALS: dict[int, str] = {signal.SIGINT: "sigint", signal.SIGTERM: "sigterm",
                                 signal.SIGHUP: "sighup"}
 #: Exit code of `srlplan run` per ``stopped_by`` (128 + signal number; 1 for a fault).
-EXIT_CODES: dict[str, int] = {"fault": 1, "sigint": 130, "sigterm": 143, "sighup": 129}
+EXIT_CODES: dict[str, int] = {"fault": 1, "plugin": 1, "sigint": 130, "sigterm": 143,
+                              "sighup": 129}
 #: Safety events whose command is the hold (the last safe position, zero velocity).
 HOLD_EVENTS = frozenset({"solver_failure", "shape", "non_finite"})
 
@@ -376,6 +377,14 @@ class Runtime:
             if state is not None and state.fault:   # latched on the last tick's read: a fault
                 raise self._fault(f"fault {state.fault}")
             summary.stopped_by = self._stop_reason or ("duration" if n_ticks is not None else "end")
+        except PluginContractError as exc:
+            # a plugin returned what its protocol forbids: stop safely. The interface's
+            # breach: the normal stop sequence holds the arm; the hardware's: its state
+            # cannot be trusted, so its fault path holds or stops it (on_error).
+            summary.stopped_by, summary.error = "plugin", str(exc)
+            if exc.role == "hardware" and hw.state != "unconfigured":
+                with contextlib.suppress(Exception):  # noqa: BLE001 - must not mask the breach
+                    hw.on_error()
         except (HardwareFault, OSError) as exc:
             detected = self._now()
             summary.stopped_by, summary.error = "fault", f"{type(exc).__name__}: {exc}"

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from srlplan import plugins
 
@@ -49,21 +49,38 @@ def _plate_offset(link: float = LEG_LINK_M, extended: float = EXTENDED_LENGTH_M,
 
 
 class ModuleSpec(BaseModel):
-    """Geometry and actuation of one Robogami module (SI units)."""
+    """Geometry and actuation of one Robogami module (SI units).
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    Checked for sense (a module plugin is hostile input too): finite numbers, sizes up
+    to 1 m, 0 < theta_min_deg < theta_max_deg < 90 (a leg folds between flat and
+    upright; the closed-form kinematics is singular at both ends), and the three motors
+    no heavier than the module that carries them.
+    """
 
-    kind: str = Field(description="Module type name, e.g. 'strong' or 'lightweight'.")
-    plate_side: float = Field(PLATE_SIDE_M, gt=0, description="Hexagon side [m].")
-    link: float = Field(LEG_LINK_M, gt=0, description="Lower = upper leg link length [m].")
-    plate_offset: float = Field(default_factory=_plate_offset, ge=0,
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    kind: str = Field(min_length=1, max_length=64,
+                      description="Module type name, e.g. 'strong' or 'lightweight'.")
+    plate_side: float = Field(PLATE_SIDE_M, gt=0, le=1.0, description="Hexagon side [m].")
+    link: float = Field(LEG_LINK_M, gt=0, le=1.0, description="Lower = upper leg link length [m].")
+    plate_offset: float = Field(default_factory=_plate_offset, ge=0, le=1.0,
                                 description="Hinge plane to plate face, each plate [m].")
-    theta_min_deg: float = Field(MOTOR_MIN_DEG, description="Motor lower limit [deg].")
-    theta_max_deg: float = Field(MOTOR_MAX_DEG, description="Motor upper limit [deg].")
-    mass: float = Field(gt=0, description="Module mass [kg].")
-    motor_stall_torque: float = Field(gt=0, description="Stall torque of each motor [N m].")
-    motor_mass: float = Field(gt=0, description="Mass of each motor [kg].")
-    motor_max_speed: float = Field(5.0, gt=0, description="Motor no-load speed [rad/s].")
+    theta_min_deg: float = Field(MOTOR_MIN_DEG, gt=0, lt=90, description="Motor lower limit [deg].")
+    theta_max_deg: float = Field(MOTOR_MAX_DEG, gt=0, lt=90, description="Motor upper limit [deg].")
+    mass: float = Field(gt=0, le=20.0, description="Module mass [kg].")
+    motor_stall_torque: float = Field(gt=0, le=100.0, description="Stall torque of each motor [N m].")
+    motor_mass: float = Field(gt=0, le=5.0, description="Mass of each motor [kg].")
+    motor_max_speed: float = Field(5.0, gt=0, le=100.0, description="Motor no-load speed [rad/s].")
+
+    @model_validator(mode="after")
+    def _sense(self) -> ModuleSpec:
+        if not self.theta_min_deg < self.theta_max_deg:
+            raise ValueError(f"theta_min_deg ({self.theta_min_deg:g}) must be below "
+                             f"theta_max_deg ({self.theta_max_deg:g})")
+        if 3 * self.motor_mass > self.mass:
+            raise ValueError(f"three motors of {self.motor_mass:g} kg weigh more than the "
+                             f"module's mass {self.mass:g} kg")
+        return self
 
     @property
     def apothem(self) -> float:
@@ -115,9 +132,12 @@ def load_module_spec(kind: str, *, source: str = "<cli>", field: str = "modules"
             not a ``ModuleSpec`` (the same rules as :func:`srlplan.body.load.make_body`).
     """
     obj = plugins.load("modules", kind, check_module_plugin, source=source, field=field)
-    if isinstance(obj, ModuleSpec):
-        return obj
-    return plugins.call_factory("modules", kind, obj, {}, ModuleSpec, "failed", source, field)
+    spec = obj if isinstance(obj, ModuleSpec) else \
+        plugins.call_factory("modules", kind, obj, {}, ModuleSpec, "failed", source, field)
+    # validated again: a spec made with model_construct (or changed after) skips the checks
+    return plugins.call_factory("modules", kind, ModuleSpec.model_validate,
+                                {"obj": spec.model_dump()}, ModuleSpec,
+                                "returned a ModuleSpec that fails its checks", source, field)
 
 
 def motor_limits(specs: Sequence[ModuleSpec]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
