@@ -118,3 +118,60 @@ def test_options_are_validated(options, field):
     with pytest.raises(SrlplanInputError) as info:
         KeyboardInterface(fd=0).configure(ARM, options)
     assert info.value.field == field
+
+
+def test_a_flood_is_bounded_per_tick_in_process():
+    """A pipe that never runs dry: each read takes at most 64 + 4096 bytes."""
+    rd, wr = os.pipe()
+    try:
+        os.set_blocking(wr, False)
+        with contextlib.suppress(BlockingIOError):
+            while True:                      # fill the pipe (64 KiB on Linux) with 'w'
+                os.write(wr, b"w" * 4096)
+        kb = KeyboardInterface(fd=rd)
+        kb.configure(ARM, {})
+        kb.activate(STATE)
+        cmd = kb.read(0.0, STATE)
+        assert cmd.kind == "ee_velocity" and cmd.meta["keys"] == ["w"] * 16
+        assert cmd.meta["keys_not_logged"] == 64 - 16 and cmd.meta["bytes_dropped"] == 4096
+    finally:
+        os.close(rd)
+        os.close(wr)
+
+
+def test_a_flood_on_stdin_neither_stalls_the_run_nor_fills_the_log(tmp_path):
+    """`tr -d q </dev/urandom | srlplan run ... --interface keyboard` (issue 11 item 8): the
+    run keeps its tick count and its log stays small."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from srlplan.control.config import default_controller_config
+    from srlplan.planner.plan import Plan, PlanChoice, plan_yaml
+    from srlplan.planner.schema import Region
+
+    root = Path(__file__).resolve().parents[1]
+    chest = [[0.0, 0.0, 1.0, 0.19], [0.0, -1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 1.3], [0, 0, 0, 1.0]]
+    region = Region.model_validate({"name": "front", "kind": "non-collaborative", "frame": "wearer",
+                                    "shape": {"type": "sphere", "center_m": [0.45, 0.0, 1.3],
+                                              "radius_m": 0.05}})
+    plan = tmp_path / "plan.yaml"
+    plan.write_text(plan_yaml(Plan(
+        srlplan=1, task="flood", body="average",
+        chosen=PlanChoice(placement="chest", n=2, modules=ARM.modules, autonomy="manual",
+                          rule="test", mount_pose=chest),
+        regions=[region], controller=default_controller_config(ARM, "manual"))))
+    log = tmp_path / "run.jsonl"
+    cmd = (f"tr -d q </dev/urandom | {sys.executable} -m srlplan run {plan} --interface keyboard "
+           f"--duration 1 --no-realtime --json --log {log}")
+    proc = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=300,
+                          cwd=root)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads(proc.stdout[proc.stdout.index("{"):])
+    assert summary["ticks"] == 200 and summary["stopped_by"] == "duration"
+    ticks = [json.loads(x) for x in log.read_text().splitlines()]
+    ticks = [r for r in ticks if r["type"] == "tick"]
+    assert all(len(r["interface"]["meta"]["keys"]) <= 16 for r in ticks)
+    assert any(r["interface"]["meta"].get("bytes_dropped") for r in ticks)   # it was a flood
+    assert log.stat().st_size < 200 * 8000        # bounded per tick (was 90 MB for 70 ticks)

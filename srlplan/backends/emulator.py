@@ -293,9 +293,10 @@ class DeviceEmulator:
         self.slave_path = os.ttyname(slave)
         if link is not None:
             link = Path(link)
-            if link.is_dir() and not link.is_symlink():
+            refusal = _link_refusal(link)
+            if refusal is not None:
                 self._close_pty()
-                raise SrlplanInputError("<cli>", "--link", f"{link} is a directory")
+                raise SrlplanInputError("<cli>", "--link", refusal)
             tmp = link.with_name(f".{link.name}.{os.getpid()}.tmp")
             try:
                 tmp.unlink(missing_ok=True)
@@ -385,7 +386,8 @@ class DeviceEmulator:
             self._close_pty()
         if self._link is not None:
             with contextlib.suppress(OSError):
-                if self._link.is_symlink():
+                # only our own link: a path someone replaced meanwhile is left alone
+                if self._link.is_symlink() and os.readlink(self._link) == self.slave_path:
                     self._link.unlink()
             self._link = None
 
@@ -774,6 +776,26 @@ class DeviceEmulator:
     def is_holding(self) -> bool:
         """True when the PID tracks a fixed hold target (watchdog, stop, disabled)."""
         return self.holding or self.stopped or not self.enabled
+
+
+def _link_refusal(link: Path) -> str | None:
+    """Why ``--link`` must not be (re)placed at ``link``; ``None`` when it may: nothing is
+    there, or a stale link of an emulator (a symlink to a pty, ``/dev/pts/N``, that no
+    longer exists). A regular file, a directory, a live pty link (another emulator) or any
+    other symlink is refused: it is not ours to replace, nor to delete at the end."""
+    if not os.path.lexists(link):
+        return None
+    if link.is_symlink():
+        target = os.readlink(link)
+        if not target.startswith("/dev/pts/"):
+            return f"{link} is a symlink to {target}, not an emulator's pty link; remove it or " \
+                   "choose another path"
+        if os.path.exists(link):
+            return f"{link} points to {target}, a pty in use (another emulator?); stop it or " \
+                   "choose another path"
+        return None
+    what = "a directory" if link.is_dir() else "a file" if link.is_file() else "not a symlink"
+    return f"{link} exists and is {what}; it is not replaced (choose another path)"
 
 
 # ---------------------------------------------------------------------------- fault drills

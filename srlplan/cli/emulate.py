@@ -104,25 +104,30 @@ def emulate(
                          gravity=gravity, truth_log=None if truth_log is None else str(truth_log))
     if fault is not None:
         emu.schedule(fault, fault_at)
-    slave = emu.open(link)
-    typer.echo(slave)
-    sys.stdout.flush()
-    typer.echo(f"emulating {len(kind_list)} modules ({', '.join(kind_list)}), {emu.n} motors, "
-               f"watchdog {watchdog_ms} ms" + (f", link {link}" if link else "")
-               + (f", {fault} {fault_at} s after enable" if fault else "")
-               + (", no IMU" if no_imu else f", IMU on the {'plan' if plan else placement} "
-                  f"mount, wearer {profile.kind}")
-               + "; Ctrl-C to stop", err=True)
-    if plan is not None:
-        typer.echo(f"run the plan on it: srlplan run {plan} --hardware robogami-serial "
-                   f"--port {link if link else slave}", err=True)
 
     def _terminate(signum, frame):  # SIGTERM: stop like Ctrl-C
         raise KeyboardInterrupt
 
+    # installed before the pty path is printed: whoever reads that line may SIGTERM at once
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
+        slave = emu.open(link)
+    except BaseException:
+        signal.signal(signal.SIGTERM, previous)
+        raise
+    try:
         with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C or SIGTERM ends the emulation
+            typer.echo(slave)
+            sys.stdout.flush()
+            typer.echo(f"emulating {len(kind_list)} modules ({', '.join(kind_list)}), {emu.n} motors, "
+                       f"watchdog {watchdog_ms} ms" + (f", link {link}" if link else "")
+                       + (f", {fault} {fault_at} s after enable" if fault else "")
+                       + (", no IMU" if no_imu else f", IMU on the {'plan' if plan else placement} "
+                          f"mount, wearer {profile.kind}")
+                       + "; Ctrl-C to stop", err=True)
+            if plan is not None:
+                typer.echo(f"run the plan on it: srlplan run {plan} --hardware robogami-serial "
+                           f"--port {link if link else slave}", err=True)
             emu.run(duration)
     finally:
         signal.signal(signal.SIGTERM, previous)

@@ -3,8 +3,12 @@
 Reads key bytes without blocking: when the input is a tty it is put in cbreak
 mode (no line buffering, no echo; Ctrl-C still interrupts) with ``termios`` /
 ``tty`` and restored on ``deactivate``; any other file descriptor (a pipe, a
-pty master's other end in tests) is read as it is. Each tick drains the pending
-bytes with ``select`` (timeout 0) and ``os.read``.
+pty master's other end in tests) is read as it is. Each tick reads the pending
+bytes with ``select`` (timeout 0) and ``os.read``, bounded: at most
+``MAX_KEY_BYTES_PER_TICK`` (64) bytes become keys, up to 4 KiB more are thrown away
+(``meta.bytes_dropped``), and at most 16 key names are logged per tick
+(``meta.keys_not_logged`` counts the rest), so a flood on the input cannot stall
+the loop or fill the disk.
 
 A key press drives its axis for ``key_timeout_s`` (a held key keeps it alive
 through the terminal's auto-repeat); on one axis the last key pressed wins;
@@ -45,6 +49,15 @@ KEY_SEQUENCES: dict[bytes, str] = {
     b"\x1bOA": "up", b"\x1bOB": "down", b"\x1bOC": "right", b"\x1bOD": "left",
     b"\x1b[5~": "pageup", b"\x1b[6~": "pagedown",
 }
+
+#: Bytes read as keys per tick: far above typing (a held key repeats ~30 times a second,
+#: at most 4 bytes a key) and small enough that a flood cannot stall the 200 Hz loop.
+MAX_KEY_BYTES_PER_TICK = 64
+#: Bytes beyond those read and thrown away per tick (so a flood does not queue up keys that
+#: would act long after they were sent); the rest waits in the pipe or terminal.
+MAX_DISCARD_BYTES_PER_TICK = 4096
+#: Key names logged per tick (``meta.keys``); more are counted in ``meta.keys_not_logged``.
+MAX_LOGGED_KEYS = 16
 
 DEFAULT_KEYMAP: dict[str, Action] = {
     "w": "+x", "s": "-x", "a": "+y", "d": "-y", "r": "+z", "f": "-z",
@@ -142,23 +155,32 @@ class KeyboardInterface:
         self._pressed.clear()
         self._tail, self._eof = b"", False
 
-    def _drain(self) -> bytes:
-        chunks = []
-        while not self._eof and select.select([self._fd], [], [], 0)[0]:
-            try:
-                chunk = os.read(self._fd, 1024)
-            except OSError:  # the pty/terminal went away: stop reading, hold
-                chunk = b""
-            if not chunk:
-                self._eof = True
-                break
-            chunks.append(chunk)
-        return b"".join(chunks)
+    def _drain(self) -> tuple[bytes, int]:
+        """The bytes waiting on the input, bounded per tick: at most
+        MAX_KEY_BYTES_PER_TICK to read as keys, then up to MAX_DISCARD_BYTES_PER_TICK more
+        thrown away (their count is returned). A flood (``tr -d q </dev/urandom | ...``)
+        costs each tick two bounded reads, not a read until the pipe runs dry."""
+        data, dropped = b"", 0
+        if not self._eof and select.select([self._fd], [], [], 0)[0]:
+            data = self._read(MAX_KEY_BYTES_PER_TICK)
+            if len(data) == MAX_KEY_BYTES_PER_TICK and select.select([self._fd], [], [], 0)[0]:
+                dropped = len(self._read(MAX_DISCARD_BYTES_PER_TICK))
+        return data, dropped
+
+    def _read(self, n: int) -> bytes:
+        try:
+            chunk = os.read(self._fd, n)
+        except OSError:  # the pty/terminal went away: stop reading, hold
+            chunk = b""
+        if not chunk:
+            self._eof = True
+        return chunk
 
     def read(self, t: float, state: JointState) -> InterfaceCommand:
         if self.options is None or self._fd is None:
             raise RuntimeError("keyboard interface used before configure/activate")
-        keys, self._tail = parse_keys(self._tail + self._drain())
+        data, dropped = self._drain()
+        keys, self._tail = parse_keys(self._tail + data)
         for key in keys:
             action = self._keymap.get(key, "none")
             if action == "quit":
@@ -174,12 +196,16 @@ class KeyboardInterface:
                 direction[axis] = sign
             else:
                 del self._pressed[axis]
+        meta: dict = {"keys": keys[:MAX_LOGGED_KEYS]}
+        if len(keys) > MAX_LOGGED_KEYS:
+            meta["keys_not_logged"] = len(keys) - MAX_LOGGED_KEYS
+        if dropped:
+            meta["bytes_dropped"] = dropped
         if not direction.any():
-            return InterfaceCommand(kind="hold", meta={"keys": keys})
+            return InterfaceCommand(kind="hold", meta=meta)
         v = self.options.linear_speed * direction / np.linalg.norm(direction)
         return InterfaceCommand(kind="ee_velocity", frame=self.options.frame,
-                                ee_linear_velocity=v, ee_angular_velocity=np.zeros(3),
-                                meta={"keys": keys})
+                                ee_linear_velocity=v, ee_angular_velocity=np.zeros(3), meta=meta)
 
     def deactivate(self) -> None:
         if self._saved_tty is not None and self._fd is not None:
