@@ -187,8 +187,6 @@ def test_module_spec_sense_in_process():
     with pytest.raises(ValueError, match="must be below"):
         ModuleSpec(kind="x", mass=0.2, motor_stall_torque=1.0, motor_mass=0.05,
                    theta_min_deg=60.0, theta_max_deg=30.0)
-    with pytest.raises(ValueError, match="weigh more"):
-        ModuleSpec(kind="x", mass=0.1, motor_stall_torque=1.0, motor_mass=0.05)
     with pytest.raises(ValueError):
         ModuleSpec(kind="x", mass=float("inf"), motor_stall_torque=1.0, motor_mass=0.05)
     with pytest.raises(ValueError):

@@ -52,9 +52,9 @@ class ModuleSpec(BaseModel):
     """Geometry and actuation of one Robogami module (SI units).
 
     Checked for sense (a module plugin is hostile input too): finite numbers, sizes up
-    to 1 m, 0 < theta_min_deg < theta_max_deg < 90 (a leg folds between flat and
-    upright; the closed-form kinematics is singular at both ends), and the three motors
-    no heavier than the module that carries them.
+    to 1 m, masses, torques and speeds within bounds, and 0 < theta_min_deg <
+    theta_max_deg < 90 (a leg folds between flat and upright; the closed-form kinematics
+    is singular at both ends).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
@@ -77,9 +77,6 @@ class ModuleSpec(BaseModel):
         if not self.theta_min_deg < self.theta_max_deg:
             raise ValueError(f"theta_min_deg ({self.theta_min_deg:g}) must be below "
                              f"theta_max_deg ({self.theta_max_deg:g})")
-        if 3 * self.motor_mass > self.mass:
-            raise ValueError(f"three motors of {self.motor_mass:g} kg weigh more than the "
-                             f"module's mass {self.mass:g} kg")
         return self
 
     @property
