@@ -2,9 +2,11 @@
 
 Options: --body FILE|NAME, --placements a,b,..., --modules 1-10 (a range "a-b",
 a list "1,3,5" or one number), --method volumetric|paper, --json (exactly one
-JSON object on stdout), --plot DIR (fig2b.png, fig2c.png), --view FILE (.glb or
-.html 3-D scene of the volumetric sets for the first placement at the largest n). A progress bar on
-stderr shows any sweep. Bad input exits 2 with one message.
+JSON object on stdout), --plot DIR (fig2b.png, fig2c.png), --view FILE (.html: the
+self-contained 3-D page of srlplan.view with every placement and n analysed; .glb: a
+scene of the first placement at the largest n; both draw the volumetric sets). What is
+written is named on stderr. A progress bar on stderr shows any sweep. Bad input exits 2
+with one message.
 """
 
 from __future__ import annotations
@@ -59,6 +61,10 @@ def parse_placements(text: str, body) -> list[str]:
     return names
 
 
+def _is_html(path: str) -> bool:
+    return path.lower().endswith((".html", ".htm"))
+
+
 _VOLUMES = ("H", "R", "C", "E_V", "E_NV")
 _RATIOS = ("r_e", "r_ev", "r_c", "w_C", "w_EV", "w_ENV")
 
@@ -108,7 +114,11 @@ def analyze_command(
     method: str = typer.Option("volumetric", "--method", help="volumetric (converged, default) or paper."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
     plot: Optional[str] = typer.Option(None, "--plot", help="Write fig2b.png and fig2c.png into DIR."),
-    view: Optional[str] = typer.Option(None, "--view", help="Write a 3-D scene (.glb or .html)."),
+    view: Optional[str] = typer.Option(None, "--view",
+                                       help="Write a 3-D view: .html, a self-contained page (body, "
+                                            "arm, C / E_V / E_NV with their volumes, a selector "
+                                            "for every placement and n analysed), or .glb (a "
+                                            "scene of the first placement at the largest n)."),
 ) -> None:
     """Workspaces H, R, A, C, E_V, E_NV, ratios r_e, r_ev, r_c and w_i for each placement and n."""
     from srlplan.body import load_body
@@ -139,19 +149,34 @@ def analyze_command(
             bar.update(task, completed=done, total=total)
 
         result = analyze(spec, names, ns, method, progress=progress)
-        ws = None
-        if view is not None:
-            ws = workspace_set(spec, names[0], ("strong",) * max(ns), "volumetric")
+        views = []
+        if view is not None:  # the view draws the volumetric sets (voxel clouds) in any case
+            pairs = [(p, n) for p in names for n in ns] if _is_html(view) else [(names[0], max(ns))]
+            bar.update(task, completed=0, total=len(pairs))
+            for i, (p, n) in enumerate(pairs, 1):
+                views.append(workspace_set(spec, p, ("strong",) * n, "volumetric"))
+                bar.update(task, completed=i)
     if plot is not None:
         from srlplan.workspace.plots import write_plots
 
         paths = write_plots(result, plot)
         typer.echo("figures written: " + ", ".join(str(p) for p in paths), err=True)
-    if ws is not None:
+    if views and _is_html(view):
+        from srlplan.view.page import write_page
+        from srlplan.view.scene import workspace_scene
+
+        first = f"{names[0]}/{max(ns)}"
+        write_page(view, workspace_scene(spec, views, f"srlplan analyze: body {spec.name}",
+                                         selected=first))
+        typer.echo(f"3-D view written: {view} (placements {', '.join(names)} x n = "
+                   f"{modules}, strong modules, volumetric sets; opens at {names[0]}, "
+                   f"n = {max(ns)}; a self-contained page, open it in a browser)", err=True)
+    elif views:
         from srlplan.workspace.plots import write_view
 
-        write_view(ws, view)
-        typer.echo(f"3-D view written: {view} ({names[0]}, n = {max(ns)})", err=True)
+        write_view(views[0], view)
+        typer.echo(f"3-D view written: {view} ({names[0]}, n = {max(ns)}, strong modules)",
+                   err=True)
     if as_json:
         typer.echo(json.dumps(result.as_dict()))
     else:

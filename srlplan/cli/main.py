@@ -37,7 +37,8 @@ def _root(
     TASK.yaml --out plan.yaml`, then `srlplan run plan.yaml`."""
 
 # Each command module registers itself on ``app`` when imported.
-_COMMANDS = ("analyze", "solve", "schema", "run", "experiment", "emulate", "plugins")
+_COMMANDS = ("analyze", "solve", "schema", "run", "experiment", "emulate", "plugins", "view",
+             "report")
 
 
 def _register() -> None:
