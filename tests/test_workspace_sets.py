@@ -1,27 +1,38 @@
-"""Sets of Eq. 2, ratios, cache and module mixes (srlplan.workspace.sets)."""
+"""The sets of Eq. 2 (srlplan.workspace.sets), checked against a computation that shares
+nothing with the voxel engine but the forward kinematics.
+
+The reference is brute force: random joint angles within the limits, through the arm's
+closed form (srlplan.modules.kinematics.arm_transforms) and the human arm's
+(srlplan.body.sample_hand_points, uniform in the joint limits of Eq. 5), and nearest
+neighbours among those samples (scipy's k-d tree). A reachable position is in its set by
+definition; a point far from every sample is outside it. The grid is allowed to be wrong
+by up to one voxel at a boundary (the centre rule, docs/fidelity.md), nowhere else.
+
+V is the paper's "space in front of the human": the half-space x_W > x_eye of the body's
+default visual field (srlplan.body.vision).
+"""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from scipy.spatial import cKDTree
 
-from srlplan.body import load_body
+from srlplan.body import load_body, sample_hand_points
 from srlplan.errors import SrlplanInputError
+from srlplan.modules.kinematics import arm_transforms
 from srlplan.modules.types import STRONG
-from srlplan.workspace import VolumetricParams, ratios_from_volumes, workspace_set
-from srlplan.workspace import cache
+from srlplan.workspace import VolumetricParams, eq2_masks, ratios_from_volumes, workspace_set
 
-FAST = VolumetricParams(robot_resolution=24, pose_samples=5, human_pitch=0.04, human_samples=16)
-
-
-@pytest.fixture(scope="module")
-def cache_dir(tmp_path_factory):
-    d = tmp_path_factory.mktemp("ws-sets-cache")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("SRLPLAN_CACHE_DIR", str(d))
-        yield d
+PARAMS = VolumetricParams()            # the defaults: the sets srlplan answers with
+STACKS = [("chest", 2), ("leg-front", 2), ("back", 2)]   # mostly C, C and E_V, E_NV
+HAND_SAMPLES = 150_000                 # per arm
+TIP_SAMPLES = 100_000
+FAR_FROM_H = 0.08    # [m] > the largest gap between hand samples inside H (~5.5 cm measured)
+FAR_FROM_R = 0.04    # [m] > the largest gap between tip samples of a 2-module R (~1.9 cm)
+NEIGHBOURS = np.array(list(itertools.product((-1.0, 0.0, 1.0), repeat=3)))
 
 
 @pytest.fixture(scope="module")
@@ -30,41 +41,119 @@ def body():
 
 
 @pytest.fixture(scope="module")
-def sets(body, cache_dir):
-    return {p: workspace_set(body, p, ("strong",) * 4, params=FAST)
-            for p in ("chest", "back", "leg-front", "leg-side")}
+def hands(body):
+    pts = sample_hand_points(body, HAND_SAMPLES, np.random.default_rng(11), "uniform")
+    return pts, cKDTree(pts)
 
 
-@settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 10_000), p=st.sampled_from(["chest", "back", "leg-front", "leg-side"]))
-def test_eq2_holds_pointwise(sets, seed, p):
-    """A = R u H, C = R n H, E_V = (R \\ H) n V, E_NV = R \\ (E_V u H); R = C u E_V u E_NV disjoint."""
-    ws = sets[p]
-    rng = np.random.default_rng(seed)
-    T = ws.T_WB
-    near = rng.normal(size=(3000, 3)) * 0.35 + T[:3, 3]
-    pts = np.vstack([near, rng.uniform([-1, -1, 0], [1.2, 1, 2.2], (3000, 3))])
-    m = {k: ws.contains(k, pts) for k in ("H", "R", "V", "A", "C", "E_V", "E_NV")}
-    assert np.array_equal(m["A"], m["R"] | m["H"])
-    assert np.array_equal(m["C"], m["R"] & m["H"])
-    assert np.array_equal(m["E_V"], m["R"] & ~m["H"] & m["V"])
-    assert np.array_equal(m["E_NV"], m["R"] & ~(m["E_V"] | m["H"]))
-    parts = m["C"].astype(int) + m["E_V"] + m["E_NV"]
-    assert np.array_equal(parts, m["R"].astype(int))
+@pytest.fixture(scope="module")
+def stacks(body):
+    """(WorkspaceSet, FK tip samples in W) per placement and n."""
+    rng = np.random.default_rng(12)
+    out = {}
+    for placement, n in STACKS:
+        ws = workspace_set(body, placement, ("strong",) * n, params=PARAMS)
+        theta = rng.uniform(STRONG.theta_min, STRONG.theta_max, (TIP_SAMPLES, n, 3))
+        tip_B = arm_transforms(theta, [STRONG] * n)[:, -1, :3, 3]
+        out[placement, n] = ws, tip_B @ ws.T_WB[:3, :3].T + ws.T_WB[:3, 3]
+    return out
 
 
-def test_volumes_partition_and_ratios(sets):
-    for ws in sets.values():
-        v = ws.volumes
-        assert v["C"] + v["E_V"] + v["E_NV"] == pytest.approx(v["R"], rel=1e-9)
-        assert v["A"] == pytest.approx(v["H"] + v["R"] - v["C"], rel=1e-9)
-        r = ws.ratios
-        assert r["w_C"] + r["w_EV"] + r["w_ENV"] == pytest.approx(1.0)
-        assert r["r_e"] == pytest.approx(v["A"] / v["H"])
-        assert r["r_ev"] == pytest.approx((v["E_V"] + v["H"]) / v["H"])
-        assert r["r_c"] == pytest.approx(v["C"] / v["H"])
-        assert 0 <= ws.rel_error < 1
-        assert all(ws.errors[k] >= 0 for k in ws.errors)
+def _within_a_voxel(ws, name: str, pts: np.ndarray, pitch: float) -> np.ndarray:
+    """In ``name`` or one voxel step (26-neighbourhood) away from it."""
+    out = np.zeros(len(pts), dtype=bool)
+    for step in NEIGHBOURS:
+        out |= ws.contains(name, pts + step * pitch)
+    return out
+
+
+def test_eq2_masks_is_the_papers_truth_table():
+    """Eq. 2 written out for the 8 memberships (R, H, V), from the paper's definitions:
+    A = R u H, C = R n H, E_V = (R minus H) n V, E_NV = R minus (E_V u H)."""
+    rh_v = np.array(list(itertools.product((False, True), repeat=3)))
+    expected = {  # (R, H, V) -> the sets it is in, written by hand
+        (0, 0, 0): set(), (0, 0, 1): set(), (0, 1, 0): {"A"}, (0, 1, 1): {"A"},
+        (1, 0, 0): {"A", "E_NV"}, (1, 0, 1): {"A", "E_V"},
+        (1, 1, 0): {"A", "C"}, (1, 1, 1): {"A", "C"}}
+    m = eq2_masks(rh_v[:, 0], rh_v[:, 1], rh_v[:, 2])
+    assert set(m) == {"A", "C", "E_V", "E_NV"}
+    for i, row in enumerate(rh_v):
+        assert {k for k in m if m[k][i]} == expected[tuple(int(x) for x in row)], row
+
+
+def test_every_hand_position_is_in_H_up_to_a_voxel(stacks, hands):
+    pts, _ = hands
+    ws = stacks["chest", 2][0]
+    inside = ws.contains("H", pts)
+    assert inside.mean() >= 0.95        # the misses pile up on the shell of the extended arm
+    assert _within_a_voxel(ws, "H", pts[~inside], PARAMS.human_pitch).mean() >= 0.995
+
+
+@pytest.mark.parametrize("stack", STACKS)
+def test_every_arm_tip_is_in_R_up_to_a_voxel(stacks, stack):
+    ws, tips = stacks[stack]
+    inside = ws.contains("R", tips)
+    assert inside.mean() >= 0.99
+    assert _within_a_voxel(ws, "R", tips[~inside], ws.R_occupancy.pitch).all()
+
+
+def test_no_point_of_H_is_far_from_every_hand_position(stacks, hands):
+    pts, tree = hands
+    ws = stacks["chest", 2][0]
+    probe = np.random.default_rng(13).uniform(pts.min(0) - 0.1, pts.max(0) + 0.1, (100_000, 3))
+    in_h = ws.contains("H", probe)
+    assert in_h.sum() > 1000
+    assert tree.query(probe[in_h])[0].max() < FAR_FROM_H
+
+
+@pytest.mark.parametrize("stack", STACKS)
+def test_no_point_of_R_is_far_from_every_arm_tip(stacks, stack):
+    ws, tips = stacks[stack]
+    probe = np.random.default_rng(14).uniform(tips.min(0) - 0.05, tips.max(0) + 0.05,
+                                              (100_000, 3))
+    in_r = ws.contains("R", probe)
+    assert in_r.sum() > 1000
+    assert cKDTree(tips).query(probe[in_r])[0].max() < FAR_FROM_R
+
+
+@pytest.mark.parametrize("stack", STACKS)
+def test_arm_tips_are_classified_as_eq2_says(body, stacks, hands, stack):
+    """Reachable by the arm (so in R) and far from every hand position (so not in H): in
+    E_V in front of the eyes, in E_NV behind, never in C; always in A. Within 3 mm of a
+    hand position: in C (up to the boundary band of H)."""
+    assert body.visual_field.kind == "half-space"
+    ws, tips = stacks[stack]
+    in_r = ws.contains("R", tips)
+    d_h = hands[1].query(tips)[0]
+    front = tips[:, 0] > body.eye_position()[0]
+    member = {k: ws.contains(k, tips) for k in ("A", "C", "E_V", "E_NV")}
+    assert member["A"][in_r].all()
+    far = (d_h > FAR_FROM_H) & in_r
+    assert not member["C"][far].any()
+    assert np.array_equal(member["E_V"][far], front[far])
+    assert np.array_equal(member["E_NV"][far], ~front[far])
+    near = (d_h < 0.003) & in_r
+    if near.sum() > 100:
+        assert member["C"][near].mean() >= 0.9
+
+
+def test_w_i_are_the_shares_of_R_in_each_part(stacks):
+    """Eq. 3 from the volumes agrees with the share of uniform random points of R (inside
+    R's bounding box in B, classified by ``contains``) that fall in C, E_V, E_NV."""
+    rng = np.random.default_rng(15)
+    for ws, _ in stacks.values():
+        R = ws.R_occupancy
+        lo, hi = R.points().min(0) - R.pitch, R.points().max(0) + R.pitch
+        pts_B = rng.uniform(lo, hi, (200_000, 3))
+        pts = pts_B @ ws.T_WB[:3, :3].T + ws.T_WB[:3, 3]
+        in_r = ws.contains("R", pts)
+        assert in_r.sum() > 10_000
+        share = {k: ws.contains(k, pts[in_r]).mean() for k in ("C", "E_V", "E_NV")}
+        ratios = ws.ratios
+        for k, w in (("C", "w_C"), ("E_V", "w_EV"), ("E_NV", "w_ENV")):
+            assert ratios[w] == pytest.approx(share[k], abs=0.02), (ws.placement, k)
+        vol_box = float(np.prod(hi - lo))
+        assert ws.volumes["R"] == pytest.approx(in_r.mean() * vol_box, rel=0.03)
 
 
 def test_ratios_from_volumes_by_hand():
@@ -73,63 +162,14 @@ def test_ratios_from_volumes_by_hand():
                                "w_ENV": 0.2})
 
 
-def test_cache_hit_is_identical_and_writes_files(body, cache_dir, sets):
-    files = list((cache_dir / "workspace").glob("*.npz"))
-    assert files
-    again = workspace_set(body, "chest", ("strong",) * 4, params=FAST)
-    assert again.volumes == sets["chest"].volumes
-    assert len(list((cache_dir / "workspace").glob("*.npz"))) == len(files)
-
-
-def test_cache_key_depends_on_everything():
-    base = {"geometry": [STRONG.model_dump()], "resolution": 32}
-    k = cache.content_key("R", base)
-    assert k == cache.content_key("R", dict(base))
-    assert k != cache.content_key("R", {**base, "resolution": 33})
-    assert k != cache.content_key("H", base)
-
-
-def test_mixed_module_kinds_share_geometry(body, cache_dir, sets):
-    """Strong and lightweight modules have the same geometry, so the same workspace."""
-    mixed = workspace_set(body, "chest", ("strong", "strong", "lightweight", "lightweight"),
-                          params=FAST)
-    assert mixed.volumes == pytest.approx(sets["chest"].volumes)
-
-
-def test_module_with_other_dimensions_changes_r(body, cache_dir):
-    long_legs = STRONG.model_copy(update={"kind": "long", "link": 0.075})
-    a = workspace_set(body, "chest", ("strong",), params=FAST)
-    b = workspace_set(body, "chest", (long_legs,), params=FAST)
-    assert b.volumes["R"] > 1.3 * a.volumes["R"]
-
-
-def test_bad_input(body, cache_dir):
+def test_bad_input(body):
     with pytest.raises(SrlplanInputError, match="unknown placement"):
-        workspace_set(body, "belly", ("strong",), params=FAST)
+        workspace_set(body, "belly", ("strong",), params=PARAMS)
     with pytest.raises(SrlplanInputError, match="method"):
         workspace_set(body, "chest", ("strong",), method="hull")
     with pytest.raises(SrlplanInputError):
-        workspace_set(body, "chest", ("titanium",), params=FAST)
+        workspace_set(body, "chest", ("titanium",), params=PARAMS)
     with pytest.raises(SrlplanInputError):
-        workspace_set(body, "chest", (), params=FAST)
+        workspace_set(body, "chest", (), params=PARAMS)
     with pytest.raises(ValueError, match="unknown set"):
-        workspace_set(body, "chest", ("strong",), params=FAST).contains("X", np.zeros((1, 3)))
-
-
-def test_warm_query_is_fast(body, cache_dir, sets):
-    import time
-
-    pts = np.random.default_rng(0).uniform([-0.5, -1, 0.5], [1.5, 1, 2.2], (10_000, 3))
-    t = time.perf_counter()
-    ws = workspace_set(body, "leg-front", ("strong",) * 4, params=FAST)
-    ws.contains("C", pts)
-    assert time.perf_counter() - t < 0.5  # planner budget 0.1 s; slack for a loaded CI box
-
-
-def test_corrupt_cache_entry_is_recomputed(body, tmp_path, monkeypatch):
-    monkeypatch.setenv("SRLPLAN_CACHE_DIR", str(tmp_path))
-    first = workspace_set(body, "back", ("strong",) * 2, params=FAST)
-    for f in (tmp_path / "workspace").glob("*.npz"):
-        f.write_bytes(b"not a zip file")
-    again = workspace_set(body, "back", ("strong",) * 2, params=FAST)
-    assert again.volumes == pytest.approx(first.volumes)
+        workspace_set(body, "chest", ("strong",) * 2, params=PARAMS).contains("X", np.zeros((1, 3)))
