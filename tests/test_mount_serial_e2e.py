@@ -1,0 +1,202 @@
+"""The cup plan on the emulated serial arm behaves as on the simulator (issue 11, item 2).
+
+Each command runs as its own process, as a user at two terminals: `srlplan solve
+tasks/cup.yaml --out plan.yaml`, `srlplan emulate --modules 2 --link L`, `srlplan run
+plan.yaml --hardware robogami-serial --port L --observer board-imu`; the emulated board's
+IMU follows its simulated wearer, the controller takes its gravity reference from it.
+The same plan on `--hardware sim` (its wearer through the `sim-wearer` observer) is the
+reference. `srlplan experiment cup-stabilization --hardware robogami-serial` is compared
+with the sim run of the same experiment.
+
+On a loaded machine a real-time run can fault because a process was descheduled for
+longer than the 25 ms stale-state timeout (as it must); such a run is repeated once,
+and the repeat must pass the same checks.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _srlplan(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "srlplan", *args], capture_output=True,
+                          text=True, timeout=timeout, cwd=ROOT)
+
+
+@pytest.fixture(scope="module")
+def cup_plan(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("cup") / "plan.yaml"
+    proc = _srlplan("solve", str(ROOT / "tasks" / "cup.yaml"), "--out", str(out))
+    assert proc.returncode == 0 and out.is_file(), proc.stderr[-2000:]
+    return out
+
+
+class Emulator:
+    """`srlplan emulate` in its own process; the pty path is its first line of stdout."""
+
+    def __init__(self, tmp: Path, *extra: str):
+        self.link = tmp / f"robogami-{time.monotonic_ns()}"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "srlplan", "emulate", "--modules", "2", "--link",
+             str(self.link), "--duration", "120", *extra],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.path = self.proc.stdout.readline().strip()
+        assert self.path.startswith("/dev/"), self.proc.stderr.read()
+
+    def stop(self) -> str:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        _, err = self.proc.communicate(timeout=30)
+        return err
+
+
+def _summary(proc) -> dict:
+    return json.loads(proc.stdout[proc.stdout.index("{"):])
+
+
+def _stalled(err: str, limit_s: float = 0.020) -> bool:
+    m = re.search(r"max loop gap ([0-9.]+) ms", err)
+    return m is not None and float(m.group(1)) > 1e3 * limit_s
+
+
+def _serial_run(plan: Path, tmp: Path, *run_args: str, emu_args: tuple[str, ...] = ()):
+    for attempt in range(2):
+        emu = Emulator(tmp, *emu_args)
+        try:
+            proc = _srlplan("run", str(plan), "--hardware", "robogami-serial", "--port",
+                            str(emu.link), "--json", "--no-log", *run_args)
+        finally:
+            err = emu.stop()
+        if proc.returncode == 0 or attempt or not (_stalled(err) or "STATE_STALE" in proc.stdout):
+            return proc, err
+    return proc, err
+
+
+def test_cup_plan_on_the_serial_arm_ends_as_on_sim(cup_plan, tmp_path):
+    sim = _srlplan("run", str(cup_plan), "--hardware", "sim", "--duration", "5", "--json",
+                   "--no-log")
+    assert sim.returncode == 0, sim.stdout[-2000:] + sim.stderr[-2000:]
+    serial, err = _serial_run(cup_plan, tmp_path, "--observer", "board-imu", "--duration", "5")
+    assert serial.returncode == 0, serial.stdout[-3000:] + serial.stderr[-2000:] + err[-1000:]
+    s, r = _summary(sim), _summary(serial)
+    print("sim   ", json.dumps({k: s[k] for k in ("max_task_error", "safety_events",
+                                                   "orientation_ticks_beyond", "ticks")}))
+    print("serial", json.dumps({k: r[k] for k in ("max_task_error", "safety_events",
+                                                   "orientation_ticks_beyond", "ticks")}))
+    assert r["stopped_by"] == "duration" and r["ticks"] >= 990
+    # the arm is not folded: the cup stays level within the plan's tolerance all along
+    assert r["orientation_ticks_beyond"] == s["orientation_ticks_beyond"] == 0
+    ko_sim, ko_serial = s["max_task_error"]["keep_orientation"], r["max_task_error"]["keep_orientation"]
+    assert abs(ko_serial - ko_sim) < 0.02, (ko_sim, ko_serial)        # rad, about 1 deg
+    assert abs(r["max_task_error"]["ee_position"] - s["max_task_error"]["ee_position"]) < 0.01
+    # safety events: as few as on sim (a handful at most, out of 1000 ticks)
+    for kind in set(s["safety_events"]) | set(r["safety_events"]):
+        assert abs(r["safety_events"].get(kind, 0) - s["safety_events"].get(kind, 0)) <= 10, kind
+    assert r["solver_failures"] <= s["solver_failures"] + 2
+
+
+def test_keep_orientation_on_a_real_arm_without_a_source_is_refused(cup_plan, tmp_path):
+    proc = _srlplan("run", str(cup_plan), "--hardware", "robogami-serial", "--port",
+                    str(tmp_path / "no-such-port"), "--duration", "1", "--no-log")
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    line = proc.stderr.strip().splitlines()
+    assert len(line) == 1, proc.stderr
+    for word in ("controller.observer", "board-imu", "udp", "static", "keep"):
+        assert word in line[0], line[0]
+    assert "Traceback" not in proc.stderr
+
+
+def test_a_board_without_an_imu_is_refused_before_anything_moves(cup_plan, tmp_path):
+    emu = Emulator(tmp_path, "--no-imu")
+    try:
+        proc = _srlplan("run", str(cup_plan), "--hardware", "robogami-serial", "--port",
+                        str(emu.link), "--observer", "board-imu", "--duration", "1", "--no-log")
+    finally:
+        err = emu.stop()
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "no IMU" in proc.stderr and "Traceback" not in proc.stderr
+    assert " 0 commands" in err            # nothing was commanded
+
+
+def test_an_imu_that_goes_silent_mid_run_holds_the_arm(cup_plan, tmp_path):
+    log = tmp_path / "silent.jsonl"
+    emu = Emulator(tmp_path, "--fault", "imu_silent", "--fault-at", "1.0")
+    try:
+        proc = _srlplan("run", str(cup_plan), "--hardware", "robogami-serial", "--port",
+                        str(emu.link), "--observer", "board-imu", "--duration", "5", "--json",
+                        "--log", str(log))
+    finally:
+        emu.stop()
+    assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-2000:]
+    s = _summary(proc)
+    assert s["stopped_by"] == "fault" and "board-imu" in s["error"] and "stale" in s["error"]
+    assert 0.8 <= s["ticks"] * 0.005 <= 2.0          # about 1 s in, within a few ticks
+    recs = [json.loads(x) for x in log.read_text().splitlines()]
+    assert recs[-1]["type"] == "summary"
+
+
+def test_static_and_udp_observers_through_the_cli(cup_plan, tmp_path):
+    """The same plan with the standing wearer's pose given explicitly (static), and with an
+    external tracker streaming the chest orientation over loopback UDP."""
+    import yaml
+
+    from srlplan.geometry import matrix_quat
+
+    T = np.asarray(yaml.safe_load(cup_plan.read_text())["chosen"]["mount_pose"], float)
+    proc, err = _serial_run(cup_plan, tmp_path, "--observer", "static", "--duration", "2")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert _summary(proc)["orientation_ticks_beyond"] == 0
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    q = [float(v) for v in matrix_quat(T[:3, :3])]
+    stop = threading.Event()
+
+    def tracker():
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            t0 = time.monotonic()
+            while not stop.is_set() and time.monotonic() - t0 < 120:
+                s.sendto(json.dumps({"t": time.monotonic() - t0, "quat_wxyz": q}).encode(),
+                         ("127.0.0.1", port))
+                time.sleep(0.005)
+
+    th = threading.Thread(target=tracker, daemon=True)
+    th.start()
+    try:
+        proc, err = _serial_run(cup_plan, tmp_path, "--observer", "udp", "--observer-opt",
+                                f"port={port}", "--duration", "2")
+    finally:
+        stop.set()
+        th.join(5)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert _summary(proc)["orientation_ticks_beyond"] == 0
+
+
+def test_cup_experiment_on_the_serial_arm_matches_sim():
+    sim = _srlplan("experiment", "cup-stabilization", "--json")
+    assert sim.returncode == 0, sim.stderr[-2000:]
+    for attempt in range(2):
+        serial = _srlplan("experiment", "cup-stabilization", "--hardware", "robogami-serial",
+                          "--json", timeout=400)
+        if serial.returncode == 0 or attempt:
+            break
+    assert serial.returncode == 0, serial.stdout[-2000:] + serial.stderr[-2000:]
+    a, b = json.loads(sim.stdout), json.loads(serial.stdout)
+    print("sim   ", json.dumps({k: a[k] for k in ("roll_deg", "pitch_deg")}))
+    print("serial", json.dumps({k: b[k] for k in ("roll_deg", "pitch_deg")}))
+    for axis in ("roll_deg", "pitch_deg"):
+        for stat in ("mean", "max"):
+            assert abs(a[axis][stat] - b[axis][stat]) <= 1.0, (axis, stat, a[axis], b[axis])
