@@ -26,11 +26,14 @@ import yaml
 from srlplan import plugins
 from srlplan.backends.base import check_hardware_plugin, check_interface_plugin
 from srlplan.backends.interfaces import default_interface
+from srlplan.control.mount import MountFeed
 from srlplan.control.qp import QPController
 from srlplan.control.runtime import RunSummary, Runtime, StopRequest, jsonable
 from srlplan.control.safety import SafetyFilter
 from srlplan.errors import SrlplanInputError
 from srlplan.modules.arm import ArmModel
+from srlplan.observers.base import check_observer_plugin
+from srlplan.observers.select import select_observer
 from srlplan.planner import load_plan
 from srlplan.planner.plan import Plan
 from srlplan.planner.regions import region_centre
@@ -132,6 +135,23 @@ def build_interface(name: str):
     return interface_class(name)()
 
 
+def build_mount_feed(config, hardware_name: str, *, mount_pose: Any, dt: float,
+                     observer: str | None = None, observer_options: dict | None = None,
+                     source: str = "<plan>") -> MountFeed:
+    """The run's mount feed: the observer chosen by :func:`select_observer` (the command
+    line, else the plan's ``controller.observer``, else ``sim-wearer`` on a simulated
+    backend; a plan that needs a gravity reference on real hardware without one is refused,
+    exit 2), or a feed without a source."""
+    simulated = "simulated" in hardware_class(hardware_name).capabilities
+    chosen = select_observer(config, hardware_name, simulated, cli_name=observer,
+                             cli_options=observer_options, source=source)
+    if chosen is None:
+        return MountFeed(None, mount_pose=mount_pose, dt=dt, source=source)
+    name, options = chosen
+    cls = plugins.load("observers", name, check_observer_plugin, field="--observer")
+    return MountFeed(cls(), options, mount_pose=mount_pose, dt=dt, source=source)
+
+
 def plan_interface_options(plan: Plan, plan_path: str | Path) -> dict:
     """The plan's task data for an interface that declares ``uses_plan``: whether the
     controller keeps the orientation, its body axis and tool tip, the trajectory path
@@ -153,7 +173,8 @@ def run_plan(plan_path: str | Path, *, hardware: str = "sim", interface: str | N
              duration: float | None = 10.0, log: str | Path | None = None,
              hw_options: dict | None = None, interface_options: dict | None = None,
              realtime: bool = True, port: str | None = None,
-             on_tick: Callable[[dict, Any], None] | None = None) -> RunSummary:
+             on_tick: Callable[[dict, Any], None] | None = None,
+             observer: str | None = None, observer_options: dict | None = None) -> RunSummary:
     """Run a plan file's controller on a hardware backend (``srlplan run``).
 
     The interface defaults to the plan's autonomy level
@@ -171,13 +192,14 @@ def run_plan(plan_path: str | Path, *, hardware: str = "sim", interface: str | N
         return _run_plan(plan_path, stop, hardware=hardware, interface=interface,
                          duration=duration, log=log, hw_options=hw_options,
                          interface_options=interface_options, realtime=realtime, port=port,
-                         on_tick=on_tick)
+                         on_tick=on_tick, observer=observer, observer_options=observer_options)
 
 
 def _run_plan(plan_path: str | Path, stop: StopRequest, *, hardware: str, interface: str | None,
               duration: float | None, log: str | Path | None, hw_options: dict | None,
               interface_options: dict | None, realtime: bool, port: str | None,
-              on_tick: Callable[[dict, Any], None] | None) -> RunSummary:
+              on_tick: Callable[[dict, Any], None] | None, observer: str | None = None,
+              observer_options: dict | None = None) -> RunSummary:
     plan = load_plan(plan_path)
     config = plan.controller
     arm = ArmModel(placement=plan.chosen.placement, modules=list(plan.chosen.modules))
@@ -191,6 +213,9 @@ def _run_plan(plan_path: str | Path, stop: StopRequest, *, hardware: str, interf
         for key, value in plan_interface_options(plan, plan_path).items():
             iopts.setdefault(key, value)
     dt = float(config.solver.dt)
+    mount = build_mount_feed(config, hardware, mount_pose=plan.chosen.mount_pose, dt=dt,
+                             observer=observer, observer_options=observer_options,
+                             source=str(plan_path))
     hw = build_hardware(hardware, hw_options or {}, dt=dt, realtime=realtime,
                         mount_pose=plan.chosen.mount_pose, port=port)
     controller, safety = QPController(config), SafetyFilter.from_config(config)
@@ -198,8 +223,9 @@ def _run_plan(plan_path: str | Path, stop: StopRequest, *, hardware: str, interf
     try:
         runtime = Runtime(arm, controller, hw, iface, safety, dt=dt, duration=duration,
                           realtime=realtime, log=run_log, interface_options=iopts,
-                          on_tick=on_tick, header={"plan": str(plan_path), "hardware": hardware,
-                                                   "interface": iname}, stop=stop)
+                          on_tick=on_tick, mount=mount, stop=stop,
+                          header={"plan": str(plan_path), "hardware": hardware,
+                                  "interface": iname, "observer": mount.name})
     except BaseException:
         if run_log is not None:
             run_log.close(keep=False)   # nothing ran: no log, no temporary file

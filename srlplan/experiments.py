@@ -24,18 +24,28 @@ with motion capture, not on the encoder reading the controller sees.
 from __future__ import annotations
 
 import io
+import json
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
-from srlplan.backends.hardware.sim import WearerProfile
+from srlplan.backends.hardware.sim import Wearer, WearerProfile
 from srlplan.body import load_body
-from srlplan.compose import JsonlLog, build_hardware, build_interface
+from srlplan.compose import JsonlLog, build_hardware, build_interface, build_mount_feed
 from srlplan.control.config import ControllerConfig, default_controller_config
 from srlplan.control.qp import QPController
 from srlplan.control.runtime import RunSummary, Runtime
 from srlplan.control.safety import SafetyFilter
+from srlplan.errors import HardwareFault, SrlplanInputError
 from srlplan.modules.arm import ArmModel
 from srlplan.modules.kinematics import arm_transforms
 
@@ -72,9 +82,13 @@ def _mount_pose(body: str, placement: str) -> np.ndarray:
 
 def _run(arm: ArmModel, config, hw_options: dict, iface_options: dict, duration: float,
          realtime: bool, log) -> tuple[RunSummary, dict[str, list], Any]:
-    """Run the loop; record the true end-effector pose and the wearer's torso angles."""
+    """Run the loop on ``sim``; record the true end-effector pose and the wearer's torso
+    angles. The controller's mount comes from the ``sim-wearer`` observer, as on any
+    backend (:func:`srlplan.compose.build_mount_feed`)."""
     dt = float(config.solver.dt)
     hw = build_hardware("sim", hw_options, dt=dt, realtime=realtime)
+    mount = build_mount_feed(config, "sim", mount_pose=hw_options.get("mount_pose"), dt=dt,
+                             source="<experiment>")
     iface = build_interface("autonomous")
     specs = arm.specs()
     tip = np.asarray(config.tasks.end_effector.tip_offset, float)
@@ -93,9 +107,108 @@ def _run(arm: ArmModel, config, hw_options: dict, iface_options: dict, duration:
 
     rt = Runtime(arm, QPController(config), hw, iface, SafetyFilter.from_config(config), dt=dt,
                  duration=duration, realtime=realtime, log=None if log is None else JsonlLog(log),
-                 interface_options=iface_options,
-                 on_tick=on_tick, header={"experiment": True})
+                 interface_options=iface_options, mount=mount,
+                 on_tick=on_tick, header={"experiment": True, "observer": mount.name})
     return rt.run(), rec, hw
+
+
+class _EmulatedBoard:
+    """``srlplan emulate`` in its own process (a board is a separate computer: it does not
+    share this process's interpreter), its IMU on the experiment's wearer and mount, its
+    true joint angles written to a truth log."""
+
+    def __init__(self, modules: list[str], profile: WearerProfile, body: str, placement: str,
+                 payload_kg: float, initial_deg: float, duration: float):
+        self.dir = Path(tempfile.mkdtemp(prefix="srlplan-board-"))
+        wearer = self.dir / "wearer.yaml"
+        wearer.write_text(yaml.safe_dump(profile.model_dump(mode="json")), encoding="utf-8")
+        self.truth = self.dir / "truth.jsonl"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "srlplan", "emulate", "--kinds", ",".join(modules),
+             "--initial-deg", str(initial_deg), "--wearer", str(wearer), "--placement",
+             placement, "--body", body, "--payload-kg", str(payload_kg), "--truth-log",
+             str(self.truth), "--duration", str(duration + 120.0)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.port = self.proc.stdout.readline().strip()
+        if not self.port.startswith("/dev/"):
+            err = self.stop()
+            raise HardwareFault(f"the emulated board did not start: {err.strip()[-300:]}")
+
+    def stop(self) -> str:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            _, err = self.proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            _, err = self.proc.communicate()
+        return err
+
+    def ground_truth(self) -> tuple[np.ndarray, np.ndarray]:
+        """(wearer time (N,), true motor angles (N, 3n)) after the host's first ENABLE."""
+        rows = [json.loads(line) for line in self.truth.read_text().splitlines() if line]
+        return (np.asarray([r["tw"] for r in rows], float),
+                np.asarray([r["theta"] for r in rows], float))
+
+    def remove(self) -> None:
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def _run_serial(arm: ArmModel, config, profile: WearerProfile, T_wb: np.ndarray, body: str,
+                payload_kg: float, iface_options: dict, duration: float, log,
+                port: str | None) -> tuple[RunSummary, dict[str, np.ndarray], dict]:
+    """The same loop on ``robogami-serial`` in real time, the mount from ``board-imu``.
+
+    Without ``port``: through an emulated board on a pty (:class:`_EmulatedBoard`), and the
+    end effector is measured on the board's true joint angles and wearer (as on sim).
+    With ``port`` (a real board): there is no ground truth here; the end effector is
+    measured on what the controller sees (encoders and the board's IMU), and said so.
+    """
+    dt = float(config.solver.dt)
+    board = None if port is not None else _EmulatedBoard(
+        list(arm.modules), profile, body, "chest", payload_kg, 45.0, duration)
+    specs = arm.specs()
+    measured: dict[str, list] = {"t": [], "theta": [], "mount": []}
+
+    def on_tick(record, hardware):
+        m = record["measured"]
+        if m["mount"] is not None:
+            measured["t"].append(record["t"])
+            measured["theta"].append(np.asarray(m["theta"], float))
+            measured["mount"].append(np.asarray(m["mount"], float))
+
+    try:
+        hw = build_hardware("robogami-serial", {}, dt=dt, realtime=True,
+                            port=board.port if board else port)
+        mount = build_mount_feed(config, "robogami-serial", mount_pose=T_wb, dt=dt,
+                                 observer="board-imu", source="<experiment>")
+        rt = Runtime(arm, QPController(config), hw, build_interface("autonomous"),
+                     SafetyFilter.from_config(config), dt=dt, duration=duration, realtime=True,
+                     log=None if log is None else JsonlLog(log), interface_options=iface_options,
+                     mount=mount, on_tick=on_tick,
+                     header={"experiment": True, "hardware": "robogami-serial",
+                             "observer": mount.name, "port": board.port if board else port})
+        run = rt.run()
+    finally:
+        board_err = board.stop() if board else ""
+    try:
+        if board is not None:
+            tw, theta = board.ground_truth()
+            T_base = Wearer(profile, T_wb).base_pose(tw)
+            truth = "emulated board (true joint angles, the emulator's wearer)"
+        else:
+            tw = np.asarray(measured["t"], float)
+            theta = np.asarray(measured["theta"], float)
+            T_base = np.asarray(measured["mount"], float)
+            truth = "measured (encoders and the board's IMU; no ground truth on a real board)"
+    finally:
+        if board is not None:
+            board.remove()
+    n = len(tw)
+    T = T_base @ arm_transforms(theta.reshape(n, -1, 3), specs)[:, -1] if n else np.zeros((0, 4, 4))
+    gap = re.search(r"max loop gap ([0-9.]+) ms", board_err)
+    return run, {"t": tw, "T_ee": T, "torso": Wearer(profile, T_wb).angles(tw)}, {
+        "ground_truth": truth, "board_max_loop_gap_ms": float(gap.group(1)) if gap else None}
 
 
 def tilt_angles(R: np.ndarray, R0: np.ndarray) -> np.ndarray:
@@ -112,8 +225,9 @@ def tilt_angles(R: np.ndarray, R0: np.ndarray) -> np.ndarray:
 
 def cup_stabilization(*, body: str = "average", servo: dict | None = None,
                       wearer: dict | None = None, realtime: bool = False, log=None,
-                      settle_s: float = 1.0, payload_kg: float = 0.35) -> ExperimentResult:
-    """The object-stabilisation experiment (Fig. 5) in simulation.
+                      settle_s: float = 1.0, payload_kg: float = 0.35,
+                      hardware: str = "sim", port: str | None = None) -> ExperimentResult:
+    """The object-stabilisation experiment (Fig. 5) in simulation, or on the serial arm.
 
     Setup: chest placement, n = 2 strong modules, all motors at 45 deg (the arm
     straight, pointing forward), the controller of the planner for a cup
@@ -127,7 +241,15 @@ def cup_stabilization(*, body: str = "average", servo: dict | None = None,
     The simulated arm carries ``payload_kg`` at the end effector (tasks/cup.yaml: a
     full mug, 0.35 kg) and its own weight.
     Statistics over the wearer's disturbance profile (after ``settle_s`` at rest).
+
+    ``hardware="robogami-serial"``: the same controller over the serial link in real time,
+    its gravity reference from the board's IMU (``board-imu``); without ``port`` through
+    an emulated board on a pty whose IMU and joints follow the same wearer (Fig. 5B),
+    payload and servo model (``servo`` applies to sim only).
     """
+    if hardware not in ("sim", "robogami-serial"):
+        raise SrlplanInputError("<cli>", "--hardware", f"expected sim or robogami-serial, "
+                                                      f"got {hardware!r}")
     arm = ArmModel(placement="chest", modules=["strong", "strong"])
     T_wb = _mount_pose(body, "chest")
     theta0 = np.radians(45.0)
@@ -143,8 +265,18 @@ def cup_stabilization(*, body: str = "average", servo: dict | None = None,
     duration = profile.duration + settle_s
     hw_opts = {"mount_pose": T_wb.tolist(), "wearer": wearer_opts, "initial_theta_deg": 45.0,
                "servo": dict(servo or {}), "payload_kg": payload_kg}
-    run, rec, hw = _run(arm, config, hw_opts, {"mode": "keep-level", "target": "initial"},
-                        duration, realtime, log)
+    iface_opts = {"mode": "keep-level", "target": "initial"}
+    extra: dict[str, Any] = {}
+    if hardware == "sim":
+        run, rec, hw = _run(arm, config, hw_opts, iface_opts, duration, realtime, log)
+        servo_params = hw.servo.params.model_dump()
+    else:
+        run, rec, extra = _run_serial(arm, config, profile, T_wb, body, payload_kg, iface_opts,
+                                      duration, log, port)
+        servo_params = None
+    if len(rec["t"]) == 0:
+        raise HardwareFault(f"{hardware}: no sample of the end effector "
+                            f"({run.stopped_by}: {run.error})")
     t = np.asarray(rec["t"])
     T = np.asarray(rec["T_ee"])
     torso = np.degrees(np.asarray(rec["torso"]))
@@ -152,7 +284,8 @@ def cup_stabilization(*, body: str = "average", servo: dict | None = None,
     window = t <= profile.duration
     metrics = {"roll_deg": _stats(ee[window, 0]), "pitch_deg": _stats(ee[window, 1])}
     setup = {"placement": "chest", "modules": arm.modules, "body": body,
-             "wearer": profile.model_dump(), "servo": hw.servo.params.model_dump(),
+             "wearer": profile.model_dump(), "servo": servo_params, "hardware": hardware,
+             "observer": "sim-wearer" if hardware == "sim" else "board-imu", **extra,
              "keep_orientation_body_axis": list(keep["body_axis"]),
              "position_weight": cfg["tasks"]["end_effector"]["position_weight"],
              "dt": config.solver.dt, "plugin": config.solver.plugin, "payload_kg": payload_kg}

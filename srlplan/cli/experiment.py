@@ -1,7 +1,8 @@
-"""``srlplan experiment``: the paper's control experiments in simulation
-(srlplan.experiments).
+"""``srlplan experiment``: the paper's control experiments in simulation, and the cup
+experiment on the serial arm (srlplan.experiments).
 
     srlplan experiment cup-stabilization [--json] [--png FILE] [--log FILE]
+        [--hardware sim|robogami-serial] [--port PORT]
     srlplan experiment fondue-stir [--json] [--png FILE] [--log FILE] [--turns N]
 """
 
@@ -35,7 +36,14 @@ def experiment(
     turns: float = typer.Option(3.0, "--turns", min=0.25, max=50.0,
                                 help="fondue-stir: number of turns after the ramp."),
     realtime: bool = typer.Option(False, "--realtime/--no-realtime",
-                                  help="Run at wall-clock rate (default: as fast as possible)."),
+                                  help="Run at wall-clock rate (default: as fast as possible; "
+                                       "the serial arm always runs in real time)."),
+    hardware: str = typer.Option("sim", "--hardware",
+                                 help="cup-stabilization: sim, or robogami-serial (through an "
+                                      "emulated board on a pty started here, or --port)."),
+    port: str = typer.Option(None, "--port",
+                             help="With --hardware robogami-serial: a real board's serial port "
+                                  "(no ground truth: measured on its encoders and IMU)."),
 ) -> None:
     """Run an experiment on the simulated arm and wearer and print its figures."""
     from srlplan import experiments as ex
@@ -46,15 +54,25 @@ def experiment(
     for opt, path in (("--png", png), ("--log", log)):
         if path is not None and path.is_dir():
             raise SrlplanInputError("<cli>", opt, f"{path} is a directory; expected a file path")
+    if hardware != "sim" and name is not ExperimentName.cup:
+        raise SrlplanInputError("<cli>", "--hardware", f"{name.value} runs on sim only")
+    if port is not None and hardware == "sim":
+        raise SrlplanInputError("<cli>", "--port", "needs --hardware robogami-serial")
     if name is ExperimentName.cup:
-        result = ex.cup_stabilization(body=body, realtime=realtime, log=log)
+        result = ex.cup_stabilization(body=body, realtime=realtime, log=log,
+                                      hardware=hardware, port=port)
+        if result.run.stopped_by in ("fault", "error"):
+            typer.echo(result.run.format(), err=True)
+            raise typer.Exit(1)
         if as_json:
             typer.echo(json.dumps({**result.metrics, "paper": result.paper}))
         else:
             p = result.paper
             typer.echo("cup stabilization (chest, n = 2, keep level; simulated wearer pitches "
                        "then rolls +-40 deg)")
-            typer.echo(f"{'':7}{'simulation':>34}   {'paper (hardware)':>30}")
+            label = "simulation" if hardware == "sim" else "serial arm (emulated board)" \
+                if port is None else "serial arm (measured)"
+            typer.echo(f"{'':7}{label:>34}   {'paper (hardware)':>30}")
             for axis in ("roll_deg", "pitch_deg"):
                 typer.echo(f"{axis[:-4]:7}{_fmt(result.metrics[axis], 'deg'):>34}   "
                            f"{_fmt(p[axis], 'deg'):>30}")

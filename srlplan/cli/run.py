@@ -41,6 +41,12 @@ def run(
     hw_opt: list[str] = typer.Option([], "--hw-opt",
                                      help="Hardware option key=value (dotted keys nest, values "
                                           "are YAML), repeatable."),
+    observer: str = typer.Option(None, "--observer",
+                                 help="Mount orientation source (srlplan.observers): board-imu, "
+                                      "udp, static, sim-wearer; default: the plan's "
+                                      "controller.observer, else the simulator's wearer on sim."),
+    observer_opt: list[str] = typer.Option([], "--observer-opt",
+                                           help="Observer option key=value, repeatable."),
     interface_opt: list[str] = typer.Option([], "--interface-opt", "--interface-option",
                                             help="Interface option key=value, repeatable."),
     realtime: bool = typer.Option(True, "--realtime/--no-realtime",
@@ -73,6 +79,8 @@ def run(
                        duration=None if duration == 0 else duration, log=log,
                        hw_options=parse_options(hw_opt, field="--hw-opt"),
                        interface_options=parse_options(interface_opt, field="--interface-opt"),
+                       observer=observer,
+                       observer_options=parse_options(observer_opt, field="--observer-opt"),
                        realtime=realtime, port=port)
     if as_json:
         typer.echo(json.dumps(summary.as_dict(), indent=2))

@@ -41,6 +41,7 @@ import numpy as np
 
 from srlplan.backends.base import HardwareBackend, InterfaceBackend, InterfaceCommand, JointCommand, JointState
 from srlplan.control.lifecycle import ManagedHardware, ManagedInterface
+from srlplan.control.mount import MountFeed
 from srlplan.control.safety import SafetyFilter
 from srlplan.errors import HardwareFault, PluginContractError, SrlplanInputError
 from srlplan.modules.arm import ArmModel
@@ -219,6 +220,10 @@ class Runtime:
         on_tick: called with (record, hardware backend) after every tick (experiments).
         stop: the run's :class:`StopRequest` (the composition root's, already catching
             signals); default: a new one, catching signals while :meth:`run` runs.
+        mount: the mount feed (:class:`srlplan.control.mount.MountFeed`): every tick's
+            ``JointState.mount`` from the run's mount observer; configured after the
+            hardware, a reading that is not ok is a fault. ``None`` (test doubles only):
+            the backend's state is used as it is. :mod:`srlplan.compose` always gives one.
     """
 
     def __init__(self, arm: ArmModel, controller, hardware: HardwareBackend,
@@ -227,7 +232,7 @@ class Runtime:
                  log: RunLog | None = None, interface_options: dict | None = None,
                  header: dict | None = None,
                  on_tick: Callable[[dict, Any], None] | None = None,
-                 stop: StopRequest | None = None):
+                 stop: StopRequest | None = None, mount: MountFeed | None = None):
         if not dt > 0:
             raise ValueError("dt must be > 0")
         if duration is not None and not (duration >= 0 and math.isfinite(duration)):
@@ -241,6 +246,7 @@ class Runtime:
         self.interface_options = dict(interface_options or {})
         self.header = dict(header or {})
         self.on_tick = on_tick
+        self.mount = mount
         self.stop = stop if stop is not None else StopRequest()
         self._t0 = time.monotonic()
 
@@ -254,6 +260,13 @@ class Runtime:
 
     def _fault(self, what: str) -> HardwareFault:
         return HardwareFault(f"{self.hardware.part.name}: {what}")
+
+    def _mounted(self, state: JointState) -> JointState:
+        """The state with this tick's mount from the observer (a faulted backend's state
+        is left as it is: its own fault is the one reported)."""
+        if self.mount is None or state.fault:
+            return state
+        return self.mount.apply(state)
 
     def run(self) -> RunSummary:
         """Run the loop; always leaves the arm holding, the parts cleaned up, the log closed."""
@@ -288,6 +301,8 @@ class Runtime:
         try:
             if self._stop_reason is None:          # a signal during start-up: nothing moves
                 hw.configure(self.arm)
+                if self.mount is not None:         # a source may need the link (board-imu)
+                    self.mount.configure(hw.part)
             if self._stop_reason is None:
                 state = hw.activate()
                 self._note_state(state)
@@ -295,6 +310,9 @@ class Runtime:
                     # Nothing safe to start from: the backend's fault path holds or stops the arm.
                     raise self._fault(f"fault {state.fault}" if state.fault
                                       else "non-finite joint state at activation")
+                if self.mount is not None:
+                    self.mount.activate()
+                state = self._mounted(state)
                 self.safety.reset(state)
                 filter_ready = True
                 self.controller.reset(state)
@@ -328,6 +346,7 @@ class Runtime:
                 measured = state
                 state = hw.read()
                 self._note_state(state)
+                state = self._mounted(state)
                 tick_time = time.perf_counter() - t_start
                 overrun = self.realtime and tick_time > self.dt  # lockstep has no deadlines
                 if self.realtime and not state.fault:   # a fault is handled at once, not slept on
@@ -360,6 +379,7 @@ class Runtime:
                     "command": _command_record(sent),
                     "measured": {"theta": measured.theta, "dtheta": measured.dtheta,
                                  "mount": measured.mount, "fault": measured.fault},
+                    "mount_source": None if self.mount is None else self.mount.record(),
                     "task_errors": errs, "solve_time_s": solve_time,
                     "status": str(getattr(info, "status", "exception")) if info else "exception",
                     "message": str(getattr(info, "message", "")) if info else "",
@@ -430,8 +450,12 @@ class Runtime:
                 "deactivated_s": None, "hold": None}
         was_active = hw.state == "active"
         try:
-            if self.interface.state == "active":
-                self.interface.deactivate()
+            try:
+                if self.interface.state == "active":
+                    self.interface.deactivate()
+            finally:
+                if self.mount is not None:
+                    self.mount.deactivate()
         finally:
             try:
                 if hw.state == "active":
