@@ -200,3 +200,71 @@ def test_cup_experiment_on_the_serial_arm_matches_sim():
     for axis in ("roll_deg", "pitch_deg"):
         for stat in ("mean", "max"):
             assert abs(a[axis][stat] - b[axis][stat]) <= 1.0, (axis, stat, a[axis], b[axis])
+
+
+@pytest.mark.needs_plugin("srlplan-dynamixel-u2d2")
+def test_dynamixel_example_takes_its_gravity_reference_from_an_observer(cup_plan):
+    """Third-party hardware (the U2D2 bus has no IMU) is refused for the cup plan without a
+    source, and runs with one given on the command line (static: a standing wearer)."""
+    base = ("run", str(cup_plan), "--hardware", "dynamixel-u2d2", "--port", "emulated",
+            "--duration", "1", "--json", "--no-log")
+    refused = _srlplan(*base)
+    assert refused.returncode == 2 and "--observer board-imu" in refused.stderr, refused.stderr
+    assert "dynamixel-u2d2" in refused.stderr
+    ran = _srlplan(*base, "--observer", "static")
+    assert ran.returncode == 0, ran.stdout[-2000:] + ran.stderr[-2000:]
+    s = _summary(ran)
+    assert s["stopped_by"] == "duration" and s["orientation_ticks_beyond"] == 0
+
+
+def test_sim_takes_its_mount_from_the_sim_wearer_observer(cup_plan, tmp_path):
+    log = tmp_path / "sim.jsonl"
+    proc = _srlplan("run", str(cup_plan), "--hardware", "sim", "--duration", "0.5",
+                    "--no-realtime", "--log", str(log), "--hw-opt", "wearer.kind=fig5b")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    recs = [json.loads(x) for x in log.read_text().splitlines()]
+    assert recs[0]["observer"] == "sim-wearer"
+    ticks = [r for r in recs if r["type"] == "tick"]
+    assert all(r["mount_source"]["source"] == "sim-wearer" and r["mount_source"]["status"] == "ok"
+               for r in ticks)
+    # the mount the controller saw is the observer's orientation with the plan's translation
+    import yaml
+
+    T_plan = np.asarray(yaml.safe_load(cup_plan.read_text())["chosen"]["mount_pose"], float)
+    M = np.asarray(ticks[-1]["measured"]["mount"], float)
+    np.testing.assert_allclose(M[:3, 3], T_plan[:3, 3])
+    from srlplan.geometry import quat_matrix
+
+    np.testing.assert_allclose(M[:3, :3], quat_matrix(ticks[-2]["mount_source"]["quat_wxyz"]),
+                               atol=1e-9)
+
+
+def test_a_tracker_that_stops_holds_the_arm_on_sim_too(cup_plan, tmp_path):
+    """One code path: the udp source on the sim backend, and its staleness ends the run."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    stop_at = time.monotonic() + 30.0          # read by the tracker thread (a closure)
+
+    def tracker():
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            t0 = time.monotonic()
+            while time.monotonic() < stop_at:
+                s.sendto(json.dumps({"t": time.monotonic() - t0,
+                                     "quat_wxyz": [0.7071068, 0.0, 0.7071068, 0.0]}).encode(),
+                         ("127.0.0.1", port))
+                time.sleep(0.005)
+
+    th = threading.Thread(target=tracker, daemon=True)
+    th.start()
+    proc = subprocess.Popen([sys.executable, "-m", "srlplan", "run", str(cup_plan), "--hardware",
+                             "sim", "--observer", "udp", "--observer-opt", f"port={port}",
+                             "--duration", "60", "--json", "--no-log"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)
+    stop_at = time.monotonic()                 # the tracker goes quiet mid-run
+    out, err = proc.communicate(timeout=120)
+    th.join(5)
+    assert proc.returncode == 1, out[-2000:] + err[-2000:]
+    s = json.loads(out[out.index("{"):])
+    assert s["stopped_by"] == "fault" and "udp" in s["error"] and "stale" in s["error"], s
