@@ -171,13 +171,13 @@ def test_udp_over_loopback_good_then_stale():
 
 
 @pytest.mark.parametrize("bad, word", [
-    (b'{"t": 1.0, "quat_wxyz": [NaN, 0, 0, 1]}', "not a number"),
-    (b'{"t": 1.0, "quat_wxyz": [0.5, 0, 0, 0]}', "norm"),
-    (b"not json", "not a JSON"),
-    (b'{"t": 1.0, "quat_wxyz": [1, 0, 0]}', "4 numbers"),
-    (b'{"t": 1.0, "quat_wxyz": [1, 0, 0, 0], "status": "lost"}', "lost"),
-    (b'{"t": 1.0, "quat_wxyz": [1, 0, 0, 0], "extra": 1}', "unknown keys"),
-    (b"{" + b" " * 2000 + b"}", "bytes"),
+    ('{{"t": {t}, "quat_wxyz": [NaN, 0, 0, 1]}}', "not a number"),
+    ('{{"t": {t}, "quat_wxyz": [0.5, 0, 0, 0]}}', "norm"),
+    ("not json", "not a JSON"),
+    ('{{"t": {t}, "quat_wxyz": [1, 0, 0]}}', "4 numbers"),
+    ('{{"t": {t}, "quat_wxyz": [1, 0, 0, 0], "status": "lost"}}', "lost"),
+    ('{{"t": {t}, "quat_wxyz": [1, 0, 0, 0], "extra": 1}}', "unknown keys"),
+    ("{{" + " " * 2000 + "}}", "bytes"),
 ])
 def test_udp_implausible_datagrams_are_faults(bad, word):
     port = _free_port()
@@ -188,9 +188,10 @@ def test_udp_implausible_datagrams_are_faults(bad, word):
         assert obs.read(0.0).ok
         state = {"n": 0}
 
-        def payload(t):
+        def payload(t):     # every other datagram bad, stamped with the stream's own time
             state["n"] += 1
-            return bad if state["n"] % 2 else {"t": t, "quat_wxyz": list(Q_CHEST)}
+            return bad.format(t=t).encode() if state["n"] % 2 else {"t": t,
+                                                                     "quat_wxyz": list(Q_CHEST)}
 
         tr.payload = payload
         r = _until(lambda: (lambda x: x if not x.ok else None)(obs.read(0.0)))
