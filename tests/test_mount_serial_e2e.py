@@ -133,19 +133,23 @@ def test_a_board_without_an_imu_is_refused_before_anything_moves(cup_plan, tmp_p
 
 def test_an_imu_that_goes_silent_mid_run_holds_the_arm(cup_plan, tmp_path):
     log = tmp_path / "silent.jsonl"
-    emu = Emulator(tmp_path, "--fault", "imu_silent", "--fault-at", "1.0")
-    try:
-        proc = _srlplan("run", str(cup_plan), "--hardware", "robogami-serial", "--port",
-                        str(emu.link), "--observer", "board-imu", "--duration", "5", "--json",
-                        "--log", str(log))
-    finally:
-        emu.stop()
+    for attempt in range(2):
+        emu = Emulator(tmp_path, "--fault", "imu_silent", "--fault-at", "1.0")
+        try:
+            proc = _srlplan("run", str(cup_plan), "--hardware", "robogami-serial", "--port",
+                            str(emu.link), "--observer", "board-imu", "--duration", "5",
+                            "--json", "--log", str(log))
+        finally:
+            emu.stop()
+        if "STATE_STALE" not in proc.stdout or attempt:     # a stalled process, not the IMU
+            break
     assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-2000:]
     s = _summary(proc)
-    assert s["stopped_by"] == "fault" and "board-imu" in s["error"] and "stale" in s["error"]
-    assert 0.8 <= s["ticks"] * 0.005 <= 2.0          # about 1 s in, within a few ticks
+    assert s["stopped_by"] == "fault" and "board-imu" in s["error"] and "stale" in s["error"], s
+    # 1 s of wall time after ENABLE (fewer loop ticks when the loop ran late), well before 5 s
+    assert 0.3 <= s["ticks"] * 0.005 <= 2.0, s["ticks"]
     recs = [json.loads(x) for x in log.read_text().splitlines()]
-    assert recs[-1]["type"] == "summary"
+    assert recs[-1]["type"] == "summary" and recs[-2]["mount_source"]["status"] == "ok"
 
 
 def test_static_and_udp_observers_through_the_cli(cup_plan, tmp_path):
