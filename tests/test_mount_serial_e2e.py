@@ -149,7 +149,10 @@ def test_an_imu_that_goes_silent_mid_run_holds_the_arm(cup_plan, tmp_path):
     # 1 s of wall time after ENABLE (fewer loop ticks when the loop ran late), well before 5 s
     assert 0.3 <= s["ticks"] * 0.005 <= 2.0, s["ticks"]
     recs = [json.loads(x) for x in log.read_text().splitlines()]
-    assert recs[-1]["type"] == "summary" and recs[-2]["mount_source"]["status"] == "ok"
+    ticks = [r for r in recs if r["type"] == "tick"]
+    assert recs[-1]["type"] == "summary" and ticks[-1]["mount_source"]["status"] == "ok"
+    fault = [r for r in recs if r["type"] == "fault"]
+    assert len(fault) == 1 and "board-imu" in fault[0]["cause"]
 
 
 def test_static_and_udp_observers_through_the_cli(cup_plan, tmp_path):
