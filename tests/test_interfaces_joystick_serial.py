@@ -34,21 +34,32 @@ def rig():
     logging.getLogger("srlplan.serial").setLevel(logging.NOTSET)
 
 
-def test_relayed_joystick_drives_the_arm_joint_to_joint(rig):
-    emu, hw = rig
+def _drive(hw, joy, seconds: float = 1.0):
     state = hw.activate()
-    joy = JoystickInterface()
-    joy.configure(ARM, {"mode": "joint", "modules": "all", "deadband_deg": 2.0})
     joy.activate(state)
     start = time.monotonic()
     nxt = start
-    while time.monotonic() - start < 1.0:  # 200 Hz: read, interface, write
+    while time.monotonic() - start < seconds:  # 200 Hz: read, interface, write
         state = hw.read()
         cmd = joy.read(time.monotonic() - start, state)
         if cmd.kind == "joint_position":
             hw.write(JointCommand(cmd.joint_position, np.zeros(ARM.n_motors)))
         nxt += 0.005
         time.sleep(max(0.0, nxt - time.monotonic()))
+    return state, cmd
+
+
+def test_relayed_joystick_drives_the_arm_joint_to_joint(rig):
+    emu, hw = rig
+    joy = JoystickInterface()
+    joy.configure(ARM, {"mode": "joint", "modules": "all", "deadband_deg": 2.0})
+    state, cmd = _drive(hw, joy)
+    if state.fault == "STATE_STALE" and emu.stats.max_loop_gap_s > 0.020:
+        # once more only when the emulator thread itself was descheduled > 20 ms (a loaded
+        # machine: its states stop and the host's 25 ms stale check trips, as it must)
+        hw.deactivate()
+        emu.stats.max_loop_gap_s = 0.0
+        state, cmd = _drive(hw, joy)
     assert state.fault is None
     np.testing.assert_allclose(state.joystick, np.radians([70.0] * 3), atol=1e-6)
     assert cmd.kind == "joint_position"
