@@ -1,0 +1,931 @@
+"""An independent reference for the workspace volumes: numerical inverse kinematics.
+
+Paper, Methods "SRL Workspace Calculation": R is the set of tip positions of
+T_arm = prod_i T_i(theta), theta in [5, 85] deg (3n motor angles), H the set of hand
+positions of two 4-DoF arms within the joint limits of Eq. 5, V the visual field,
+and A, C, E_V, E_NV follow by Eq. 2.
+
+This module shares nothing with the volumetric engine (robot.py, occupancy.py,
+human.py, the composition, the closing rule, the voxel tests) except the forward
+kinematics (:func:`srlplan.modules.kinematics.module_transform`, the single
+definition behind ``arm_transforms``; :func:`srlplan.body.hand_positions`,
+:func:`srlplan.body.arm_joint_limits`) and the visual field test
+(:func:`srlplan.body.in_visual_field`):
+
+* **membership** of a point p in a set: does some joint vector x in the joint box
+  put the tip at p?  Answered by box-constrained Levenberg-Marquardt (minimum-norm
+  steps, active bounds held, :func:`solve_ik`) from several starts, vectorised over
+  all points at once. The starts are the nearest tips of independent pools of random
+  configurations (half of their angles at a limit, since a workspace's envelope is
+  generated at the limits). A point is in the set when the residual falls below 1 um.
+* **calibration**: tips of fresh random configurations are reachable by construction;
+  the fraction the IK misses is measured in every group of strata and the estimate is
+  divided by (1 - miss rate) there (:class:`Calibration`).
+* **volume**: stratified Monte Carlo (:func:`stratify`). The engine's voxel grid only
+  chooses *where* points are drawn: its boundary layers (three inside, three outside,
+  by chessboard distance in voxels), its interior split into spatial blocks, and an
+  exterior shell three more voxels deep. Every point's membership is decided by the
+  IK. Two phases: a first draw proportional to volume, then the rest of the budget by
+  Neyman allocation. The engine's voxel classification (whole voxel in or out, and
+  for C, E_V, E_NV its voxel centre classified by H's grid and V) is a control
+  variate: its integral over each stratum is counted here from the grids, so the
+  estimate stays unbiased whatever the grid says (a wrong grid only widens the
+  interval; tests/test_workspace_verify.py feeds deliberately wrong ones).
+* **maximum reach** (:func:`reach_probes`): along random directions from the centroid of
+  the sampled tips, the largest radius that the IK reaches (bracketed around the
+  engine's outermost point, then bisection). It catches outward drift (the engine's
+  reach beyond the true one) and any part of the set beyond the sampled domain, whose
+  volume is added to the estimate (integral over directions of (r^3 - r_dom^3) / 3).
+
+The interval is a normal interval at ``confidence`` from the stratified variance, plus
+the calibration's and the probes' variances (delta method); errors of derived sets
+follow by the delta method on the joint covariance.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+TOL = 1e-6
+"""A point is reached when the tip residual is below this [m]."""
+
+
+class VerifyParams(BaseModel):
+    """Sample sizes and solver settings of the verifier (defaults: the 4 x 10 table in a few
+    minutes on 2 cores, intervals of a few tenths of a percent)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    samples: int = Field(6000, ge=100, description="IK points per set (all strata).")
+    calibration: int = Field(3000, ge=100, description="Known-reachable tips per set.")
+    probes: int = Field(128, ge=8, description="Maximum-reach directions per set.")
+    pool: int = Field(200000, ge=1000, description="Candidate configurations per chain for the start pools.")
+    starts: int = Field(3, ge=1, le=8, description="Start pools (each a different configuration per cell).")
+    rounds: int = Field(4, ge=1, le=16, description="Starts per pool: its 1st..rounds-th nearest tips.")
+    iterations: int = Field(60, ge=5, description="Levenberg-Marquardt iterations per start.")
+    layers: int = Field(3, ge=1, description="Boundary layers (voxels) inside and outside.")
+    shell: int = Field(3, ge=1, description="Exterior shell depth beyond the layers (voxels).")
+    blocks: int = Field(3, ge=1, description="Interior split into blocks^3 spatial strata.")
+    confidence: float = Field(0.95, gt=0, lt=1)
+    seed: int = 0
+
+
+# ---------------------------------------------------------------- kinematic chains
+
+
+@dataclass
+class Chain:
+    """A kinematic chain as the IK sees it: tip position of joint vectors x (M, d) inside
+    the box [lo, hi] (d,), and optionally its Jacobian."""
+
+    position: Callable[[np.ndarray], np.ndarray]
+    lo: np.ndarray
+    hi: np.ndarray
+    jacobian: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    """x (M, d) -> (tip (M, 3), J (M, 3, d)); None: forward differences."""
+
+    @property
+    def dof(self) -> int:
+        return len(self.lo)
+
+    def position_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.jacobian is not None:
+            return self.jacobian(x)
+        p = self.position(x)
+        h = 1e-7
+        J = np.empty(p.shape + (self.dof,))
+        for j in range(self.dof):
+            xp = x.copy()
+            step = np.where(xp[:, j] + h <= self.hi[j], h, -h)
+            xp[:, j] += step
+            J[..., j] = (self.position(xp) - p) / step[:, None]
+        return p, J
+
+    def sample(self, rng: np.random.Generator, m: int) -> np.ndarray:
+        """m joint vectors: the first half uniform in the box, the second half with each
+        angle at a limit with probability 1/2 (the envelope is generated at the limits)."""
+        x = rng.uniform(self.lo, self.hi, (m, self.dof))
+        half = m // 2
+        at = rng.random((m - half, self.dof)) < 0.5
+        side = rng.random((m - half, self.dof)) < 0.5
+        tail = x[half:]
+        tail[at] = np.where(side, self.hi, self.lo)[at]
+        return x
+
+
+def robot_chain(specs) -> Chain:
+    """The tip of a module stack in its base frame B, with the Jacobian assembled from
+    per-module derivatives: d tip / d theta_kj = R_{<k} (dT_k/dtheta_j [s_{k+1}; 1])_{1:3},
+    s_{k+1} the tip in module k's top frame (O(n) module evaluations, not O(n^2))."""
+    from srlplan.modules.kinematics import module_transform
+
+    specs = list(specs)
+    n = len(specs)
+    lo = np.concatenate([[s.theta_min] * 3 for s in specs])
+    hi = np.concatenate([[s.theta_max] * 3 for s in specs])
+
+    def transforms(x):
+        t = x.reshape(-1, n, 3)
+        return [module_transform((t[:, k, 0], t[:, k, 1], t[:, k, 2]), specs[k]) for k in range(n)]
+
+    def position(x):
+        T = transforms(x)
+        p = T[-1][:, :3, 3]
+        for k in range(n - 2, -1, -1):
+            p = np.einsum("mij,mj->mi", T[k][:, :3, :3], p) + T[k][:, :3, 3]
+        return p
+
+    def jacobian(x):
+        t = x.reshape(-1, n, 3)
+        M = t.shape[0]
+        T = transforms(x)
+        # suffix points s[k] = tip in the base frame of module k (s[n] = 0)
+        s = [None] * (n + 1)
+        s[n] = np.zeros((M, 3))
+        for k in range(n - 1, -1, -1):
+            s[k] = np.einsum("mij,mj->mi", T[k][:, :3, :3], s[k + 1]) + T[k][:, :3, 3]
+        J = np.empty((M, 3, 3 * n))
+        Rpre = np.broadcast_to(np.eye(3), (M, 3, 3))
+        h = 1e-7
+        for k in range(n):
+            for j in range(3):
+                tp = t[:, k, :].copy()
+                tp[:, j] += h
+                Tp = module_transform((tp[:, 0], tp[:, 1], tp[:, 2]), specs[k])
+                moved = (np.einsum("mij,mj->mi", Tp[:, :3, :3] - T[k][:, :3, :3], s[k + 1])
+                         + Tp[:, :3, 3] - T[k][:, :3, 3]) / h
+                J[:, :, 3 * k + j] = np.einsum("mij,mj->mi", Rpre, moved)
+            Rpre = Rpre @ T[k][:, :3, :3]
+        return s[0], J
+
+    return Chain(position, lo, hi, jacobian)
+
+
+def human_chains(body) -> list[Chain]:
+    """The two arms' grip centres in W (4-DoF each, joint limits of Eq. 5)."""
+    from srlplan.body import SIDES, arm_joint_limits, hand_positions, human_model
+
+    lo, hi = (np.asarray(a, float) for a in arm_joint_limits(body))
+    model = human_model(body)
+    return [Chain(lambda q, side=side: hand_positions(body, side, q, model), lo, hi)
+            for side in SIDES]
+
+
+# ---------------------------------------------------------------- inverse kinematics
+
+
+def solve_ik(chain: Chain, targets: np.ndarray, x0: np.ndarray, iterations: int = 60,
+             tol: float = TOL) -> tuple[np.ndarray, np.ndarray]:
+    """Is tip(x) = target for some x in the box, starting from x0? (bool (M,), the final
+    residual [m] (M,)).
+
+    Box-constrained Levenberg-Marquardt, vectorised over the points: minimum-norm step
+    dx = J_F^T (J_F J_F^T + lam I)^-1 (-f) over the free angles F (an angle at a bound
+    whose step pushes out of the box is held, two passes), lam = mu |f|^2 with mu
+    adapted per point (x0.3 on an accepted step, x4 on a rejected one), steps capped at
+    0.5 rad and projected onto the box. A point leaves the iteration when reached, or
+    when its residual has fallen by less than 1 % over the last 6 iterations (a local
+    minimum of the distance: the point is outside or this start is stuck)."""
+    x = np.clip(np.asarray(x0, float).copy(), chain.lo, chain.hi)
+    t = np.asarray(targets, float)
+    M = len(t)
+    found = np.zeros(M, dtype=bool)
+    active = np.arange(M)
+    mu = np.ones(M)
+    f_now = np.linalg.norm(chain.position(x) - t, axis=1)
+    found[f_now < tol] = True
+    hist = np.tile(f_now[:, None], (1, 7))
+    active = active[~found[active]]
+    eye = np.eye(3)
+    lo, hi = chain.lo, chain.hi
+    for it in range(iterations):
+        if active.size == 0:
+            break
+        xa = x[active]
+        p, J = chain.position_and_jacobian(xa)
+        f = p - t[active]
+        fn2 = np.einsum("mi,mi->m", f, f)
+        lam = (mu[active] * fn2 + 1e-14)[:, None, None] * eye
+        free = np.ones_like(xa)
+        for _ in range(2):
+            Jf = J * free[:, None, :]
+            y = np.linalg.solve(Jf @ Jf.transpose(0, 2, 1) + lam, -f[..., None])
+            dx = (Jf.transpose(0, 2, 1) @ y)[..., 0]
+            out = ((xa <= lo + 1e-12) & (dx < 0)) | ((xa >= hi - 1e-12) & (dx > 0))
+            free = free * ~out
+        dx *= np.minimum(1.0, 0.5 / np.maximum(np.abs(dx).max(axis=1, keepdims=True), 1e-300))
+        xn = np.clip(xa + dx, lo, hi)
+        fn = np.linalg.norm(chain.position(xn) - t[active], axis=1)
+        old = np.sqrt(fn2)
+        acc = fn < old
+        x[active[acc]] = xn[acc]
+        mu[active] = np.where(acc, mu[active] * 0.3, mu[active] * 4.0)
+        mu[active] = np.clip(mu[active], 1e-8, 1e12)
+        cur = np.where(acc, fn, old)
+        f_now[active] = cur
+        found[active[cur < tol]] = True
+        hist[active] = np.c_[hist[active, 1:], cur]
+        stalled = (it >= 6) & (cur > 0.99 * hist[active, 0])
+        active = active[~(found[active] | stalled)]
+    return found, f_now
+
+
+def _rank_in_cell(lin: np.ndarray, use: np.ndarray, rng: np.random.Generator):
+    """Indices of the ``use`` entries in random order within each cell of ``lin``, and
+    each one's rank in its cell (0, 1, ...)."""
+    cand = np.flatnonzero(use)
+    cand = cand[rng.permutation(len(cand))]
+    srt = np.argsort(lin[cand], kind="stable")
+    idx = cand[srt]
+    ls = lin[idx]
+    first = np.r_[0, np.flatnonzero(np.diff(ls)) + 1]
+    rank = np.arange(len(idx)) - np.repeat(first, np.diff(np.r_[first, len(idx)]))
+    return idx, rank
+
+
+@dataclass
+class Solver:
+    """Multi-start membership test for a union of chains (R: one chain; H: two arms).
+
+    Start pools are spatially balanced: candidate configurations (uniform, half and 85 %
+    of their angles at a limit) are binned by tip position on a grid of ``cells`` per
+    axis of the tips' box, and pool j holds the j-th configuration of every cell, so a
+    point in a rarely visited region (an arm curled back to its base) still gets a start
+    nearby. A quarter of the candidates is kept apart as known-reachable points for the
+    calibration (never a start)."""
+
+    chains: list[Chain]
+    pools: list[list[tuple[np.ndarray, object]]]   # per chain: (configs, kd-tree of tips)
+    iterations: int
+    rounds: int
+    near: float
+    """Further rounds only for points the first left within this distance [m] (two pool
+    cells): a point farther from every first-round local minimum is not retried."""
+    centroid: np.ndarray
+    known: np.ndarray                               # (K, 3) reachable tips, never a start
+
+    @classmethod
+    def build(cls, chains: Sequence[Chain], params: VerifyParams, rng: np.random.Generator,
+              cells: int = 48):
+        from scipy.spatial import cKDTree
+
+        pools, known, cents, sizes = [], [], [], []
+        for ch in chains:
+            m = params.pool
+            x = ch.sample(rng, m)
+            heavy = rng.random(m) < 1 / 3
+            at = rng.random((m, ch.dof)) < 0.85
+            lim = np.where(rng.random((m, ch.dof)) < 0.5, ch.hi, ch.lo)
+            x[heavy] = np.where(at, lim, x)[heavy]
+            p = ch.position(x)
+            lo, hi = p.min(0), p.max(0)
+            size = float((hi - lo).max()) / cells + 1e-12
+            sizes.append(size)
+            key = np.floor((p - lo) / size).astype(np.int64)
+            lin = (key[:, 0] * (cells + 2) + key[:, 1]) * (cells + 2) + key[:, 2]
+            held = rng.random(m) < 0.25      # the calibration's own configurations
+            idx, rank = _rank_in_cell(lin, ~held, rng)
+            per = []
+            for j in range(params.starts):
+                sel = idx[rank == j]
+                per.append((x[sel], cKDTree(p[sel])))
+            known.append(p[held])
+            pools.append(per)
+            cents.append(p.mean(0))
+        return cls(list(chains), pools, params.iterations, params.rounds, 2 * max(sizes),
+                   np.mean(cents, axis=0),
+                   np.concatenate(known))
+
+    def contains(self, pts: np.ndarray) -> np.ndarray:
+        """bool (N,): some chain reaches the point from one of its starts (round r: the
+        r-th nearest tip of every pool of every chain; a point leaves once reached)."""
+        pts = np.asarray(pts, float).reshape(-1, 3)
+        found = np.zeros(len(pts), dtype=bool)
+        best = np.full(len(pts), np.inf)
+        for r in range(self.rounds):
+            for ch, per in zip(self.chains, self.pools):
+                for x, tree in per:
+                    todo = np.nonzero(~found & (best < self.near if r else True))[0]
+                    if todo.size == 0:
+                        continue
+                    idx = tree.query(pts[todo], k=r + 1)[1]
+                    idx = idx if r == 0 else idx[:, r]
+                    f, res = solve_ik(ch, pts[todo], x[idx], self.iterations)
+                    found[todo] = f
+                    best[todo] = np.minimum(best[todo], res)
+        return found
+
+
+# ---------------------------------------------------------------- calibration
+
+
+@dataclass
+class Calibration:
+    """IK miss rate on known-reachable points, per stratum.
+
+    The points are the solver's held-out tips (one per occupied cell, so spread over the
+    reachable space rather than piled up where random configurations land), at most
+    ``calibration`` of them; each stratum's rate is shrunk towards its group's rate (and that towards the overall rate)
+    (0: boundary layers, 1: interior blocks, 2: exterior shell) with a weight of
+    SHRINK points, so a stratum with few calibration points borrows its group's."""
+
+    tested: np.ndarray     # (S,) calibration points per stratum
+    missed: np.ndarray     # (S,)
+    group: np.ndarray      # (S,) group of each stratum
+    outside: int           # known-reachable points outside the sampled domain
+
+    SHRINK = 8.0
+
+    def _group_rate(self) -> np.ndarray:
+        """Each group's rate, shrunk towards the overall rate the same way."""
+        overall = (self.missed.sum() + 0.5) / (self.tested.sum() + 1.0)
+        t = np.bincount(self.group, weights=self.tested, minlength=3)
+        m = np.bincount(self.group, weights=self.missed, minlength=3)
+        return (m + self.SHRINK * overall) / (t + self.SHRINK), t
+
+    def rate(self) -> np.ndarray:
+        g, _ = self._group_rate()
+        return (self.missed + self.SHRINK * g[self.group]) / (self.tested + self.SHRINK)
+
+    def rate_var(self) -> np.ndarray:
+        m = self.rate()
+        return m * (1 - m) / (self.tested + self.SHRINK)
+
+    @property
+    def miss_rate(self) -> float:
+        return float(self.missed.sum() / max(self.tested.sum(), 1))
+
+
+# ---------------------------------------------------------------- strata
+
+
+@dataclass
+class Strata:
+    """Strata of the sampling domain, built on a voxel grid (origin, pitch, grid).
+
+    label: int grid (padded), -1 outside the domain, else the stratum id; inside: bool per
+    stratum (the grid's voxel is in the set there); group: 0 layer, 1 block, 2 shell."""
+
+    origin: np.ndarray
+    pitch: float
+    label: np.ndarray
+    inside: np.ndarray
+    group: np.ndarray
+    voxels: list[np.ndarray]  # flat voxel indices per stratum
+
+    @property
+    def volumes(self) -> np.ndarray:
+        return np.array([len(v) for v in self.voxels], float) * self.pitch ** 3
+
+    def locate(self, pts: np.ndarray) -> np.ndarray:
+        """Stratum id of points (N, 3), -1 outside the domain."""
+        idx = np.floor((pts - self.origin) / self.pitch).astype(np.intp)
+        ok = np.all((idx >= 0) & (idx < np.asarray(self.label.shape)), axis=1)
+        out = np.full(len(pts), -1, dtype=np.intp)
+        i = idx[ok]
+        out[ok] = self.label[i[:, 0], i[:, 1], i[:, 2]]
+        return out
+
+    def draw(self, s: int, k: int, rng: np.random.Generator) -> np.ndarray:
+        """k uniform points in stratum s."""
+        vox = self.voxels[s][rng.integers(0, len(self.voxels[s]), k)]
+        ijk = np.stack(np.unravel_index(vox, self.label.shape), axis=1)
+        return (ijk + rng.random((k, 3))) * self.pitch + self.origin
+
+    def domain_contains(self, pts: np.ndarray) -> np.ndarray:
+        return self.locate(pts) >= 0
+
+
+def stratify(origin, pitch: float, grid: np.ndarray, params: VerifyParams) -> Strata:
+    """Strata from a voxel set: ``layers`` boundary layers inside and outside (chessboard
+    distance in voxels, i.e. 26-neighbour steps), the interior split into ``blocks``^3 spatial
+    blocks, an exterior shell ``shell`` voxels deeper. Only where to sample."""
+    from scipy import ndimage
+
+    L, S = params.layers, params.shell
+    pad = L + S + 2
+    g = np.pad(np.asarray(grid, bool), pad)
+    org = np.asarray(origin, float) - pad * pitch
+    d_in = ndimage.distance_transform_cdt(g, metric="chessboard")
+    d_out = ndimage.distance_transform_cdt(~g, metric="chessboard")
+    label = np.full(g.shape, -1, dtype=np.intp)
+    inside, group, voxels = [], [], []
+
+    def add(mask, ins, grp):
+        flat = np.flatnonzero(mask)
+        if flat.size:
+            label.reshape(-1)[flat] = len(voxels)
+            voxels.append(flat)
+            inside.append(ins)
+            group.append(grp)
+
+    for k in range(1, L + 1):
+        add(g & (d_in > k - 1) & (d_in <= k), True, 0)
+    core = g & (d_in > L)
+    if core.any():
+        nz = np.argwhere(core)
+        lo, hi = nz.min(0), nz.max(0) + 1
+        b = params.blocks
+        edges = [np.linspace(lo[a], hi[a], b + 1) for a in range(3)]
+        ax = [np.clip(np.searchsorted(edges[a], np.arange(g.shape[a]), side="right") - 1,
+                      0, b - 1) * b ** (2 - a) for a in range(3)]
+        cell = ax[0][:, None, None] + ax[1][None, :, None] + ax[2][None, None, :]
+        for c in range(b ** 3):
+            add(core & (cell == c), True, 1)
+    for k in range(1, L + 1):
+        add(~g & (d_out > k - 1) & (d_out <= k), False, 0)
+    add(~g & (d_out > L) & (d_out <= L + S), False, 2)
+    return Strata(org, float(pitch), label, np.array(inside), np.array(group), voxels)
+
+
+# ---------------------------------------------------------------- sampling
+
+
+@dataclass
+class Sample:
+    """Stratified points of one set's domain with their IK memberships."""
+
+    strata: Strata
+    points: np.ndarray       # (N, 3)
+    stratum: np.ndarray      # (N,)
+    member: np.ndarray       # (N,) IK
+    calibration: Calibration
+    probes: ProbeResult | None = None
+
+    def weight(self) -> np.ndarray:
+        """1 / (1 - miss rate) of each point's stratum group (the IK's calibration)."""
+        m = self.calibration.rate()[self.stratum]
+        return 1.0 / np.maximum(1.0 - m, 0.5)
+
+
+def _allocate(n_total: int, vol: np.ndarray, sigma: np.ndarray, minimum: int) -> np.ndarray:
+    w = vol * sigma
+    w = w / w.sum() if w.sum() > 0 else np.full(len(vol), 1.0 / len(vol))
+    return np.maximum(np.floor(w * n_total).astype(int), minimum)
+
+
+def sample_set(solver: Solver, strata: Strata, params: VerifyParams,
+               rng: np.random.Generator) -> Sample:
+    """Two-phase stratified sample (proportional, then Neyman) with IK memberships, and the
+    calibration of the IK on fresh random tips located in the strata."""
+    vol = strata.volumes
+    n1 = _allocate(int(0.4 * params.samples), vol, np.ones(len(vol)), 4)
+    pts = [strata.draw(s, k, rng) for s, k in enumerate(n1)]
+    ids = [np.full(k, s) for s, k in enumerate(n1)]
+    P, I = np.concatenate(pts), np.concatenate(ids)
+    mem = solver.contains(P)
+    hits = np.bincount(I, weights=mem, minlength=len(vol))
+    p = (hits + 1.0) / (n1 + 2.0)
+    n2 = _allocate(int(0.6 * params.samples), vol, np.sqrt(p * (1 - p)), 0)
+    pts2 = [strata.draw(s, k, rng) for s, k in enumerate(n2) if k]
+    ids2 = [np.full(k, s) for s, k in enumerate(n2) if k]
+    if pts2:
+        P2, I2 = np.concatenate(pts2), np.concatenate(ids2)
+        P, I = np.concatenate([P, P2]), np.concatenate([I, I2])
+        mem = np.concatenate([mem, solver.contains(P2)])
+    # calibration: held-out tips, reachable by construction, one per voxel of the
+    # strata's grid, then per stratum a share of the budget proportional to its volume
+    tips = solver.known
+    where = strata.locate(tips)
+    ok = where >= 0
+    vox = np.floor((tips[ok] - strata.origin) / strata.pitch).astype(np.int64)
+    lin = np.ravel_multi_index(vox.T, strata.label.shape)
+    idx, rank = _rank_in_cell(lin, np.ones(len(lin), bool), rng)
+    one = np.flatnonzero(ok)[idx[rank == 0]]
+    quota = np.maximum(np.ceil(params.calibration * vol / vol.sum()), 16).astype(int)
+    idx, rank = _rank_in_cell(where[one], np.ones(len(one), bool), rng)
+    pick = one[idx[rank < quota[where[one][idx]]]]
+    got = solver.contains(tips[pick])
+    where = where[pick]
+    outside = int((strata.locate(solver.known) < 0).sum())
+    S = len(strata.voxels)
+    cal = Calibration(np.bincount(where, minlength=S).astype(float),
+                      np.bincount(where, weights=~got, minlength=S).astype(float),
+                      strata.group, outside)
+    return Sample(strata, P, I, mem, cal)
+
+
+# ---------------------------------------------------------------- estimation
+
+
+def stratified_estimate(sample: Sample, z: np.ndarray, z_grid: np.ndarray,
+                        grid_integral: np.ndarray, calibrated: np.ndarray | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Volumes of k indicator sets and their covariance (k, k).
+
+    z (N, k): IK indicators of the sample points; z_grid (N, k): the control variate (the
+    grid's indicator at each point) whose exact integral over the domain is
+    ``grid_integral`` (k,). Estimate: grid_integral + sum_s v_s mean_s(w z - z_grid), w the
+    calibration weight of the point's stratum (for the columns ``calibrated``). Covariance:
+    sum_s v_s^2 cov_s / N_s, floored for strata whose points all agree (as if one more
+    point disagreed), plus the calibration's variance (delta method)."""
+    st = sample.strata
+    vol = st.volumes
+    k = z.shape[1]
+    calibrated = np.ones(k, bool) if calibrated is None else calibrated
+    w = sample.weight()
+    y = np.where(calibrated, z * w[:, None], z) - z_grid
+    est = np.asarray(grid_integral, float).copy()
+    cov = np.zeros((k, k))
+    rv = sample.calibration.rate_var()
+    for s in range(len(vol)):
+        sel = sample.stratum == s
+        ns = int(sel.sum())
+        if ns == 0:
+            continue
+        ys = y[sel]
+        est += vol[s] * ys.mean(axis=0)
+        if ns > 1:
+            cov += vol[s] ** 2 * np.cov(ys, rowvar=False).reshape(k, k) / ns
+        cov += np.diag(np.where(np.ptp(ys, axis=0) == 0, vol[s] ** 2 / (ns + 1) ** 2, 0.0))
+        g = np.where(calibrated, vol[s] * z[sel].mean(axis=0) * w[sel].mean() ** 2, 0.0)
+        cov += rv[s] * np.outer(g, g)   # d est / d miss rate of stratum s
+    return est, cov
+
+
+# ---------------------------------------------------------------- maximum reach
+
+
+@dataclass
+class ProbeResult:
+    directions: np.ndarray   # (D, 3)
+    centre: np.ndarray
+    reach: np.ndarray        # (D,) IK maximum reach along each direction (nan: none found)
+    grid_reach: np.ndarray   # (D,) the grid's outermost inside point along it
+    domain_reach: np.ndarray  # (D,) the sampled domain's outermost point along it
+
+    @property
+    def drift(self) -> np.ndarray:
+        """grid reach - true reach [m] per direction (> 0: the grid reaches too far)."""
+        return self.grid_reach - self.reach
+
+    def beyond(self) -> tuple[float, float]:
+        """Volume of the set beyond the sampled domain [m^3] and its variance."""
+        r, rd = self.reach, self.domain_reach
+        ok = np.isfinite(r)
+        e = np.where(ok & (r > rd), (np.where(ok, r, 0) ** 3 - rd ** 3) / 3.0, 0.0) * 4 * np.pi
+        return float(e.mean()), float(e.var(ddof=1) / len(e)) if len(e) > 1 else 0.0
+
+
+def _ray_max(contains: Callable[[np.ndarray], np.ndarray], centre, dirs, r_max: float,
+             step: float) -> np.ndarray:
+    """Largest radius r (on a grid of ``step``) with contains(centre + r u); 0 if none."""
+    rs = np.arange(0.0, r_max + step, step)
+    pts = centre + dirs[:, None, :] * rs[None, :, None]
+    inn = contains(pts.reshape(-1, 3)).reshape(len(dirs), len(rs))
+    last = np.where(inn.any(axis=1), len(rs) - 1 - np.argmax(inn[:, ::-1], axis=1), -1)
+    return np.where(last >= 0, rs[np.maximum(last, 0)], 0.0)
+
+
+def reach_probes(solver: Solver, strata: Strata, grid_contains, params: VerifyParams,
+                 rng: np.random.Generator, refinements: int = 3) -> ProbeResult:
+    """Maximum reach along ``params.probes`` random directions from the solver's centroid.
+
+    Bracket: candidate radii around the grid's outermost point (-4..+4 voxels, then
+    doubling outward while reached); the outermost reached candidate and the next one are
+    refined by ``refinements`` passes of 7 radii each (to pitch / 512)."""
+    D = params.probes
+    u = rng.normal(size=(D, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    c = solver.centroid
+    h = strata.pitch
+    span = float(np.linalg.norm(np.asarray(strata.label.shape) * h)) + 2 * h
+    r_grid = _ray_max(grid_contains, c, u, span, h / 8)
+    r_dom = _ray_max(strata.domain_contains, c, u, span, h / 8)
+    offs = np.arange(-4, 5) * h
+    cand = np.maximum(r_grid[:, None] + offs[None, :], 0.0)
+    inn = solver.contains((c + u[:, None, :] * cand[..., None]).reshape(-1, 3)).reshape(cand.shape)
+    # directions where no candidate is reached: radii from the centre outwards
+    none = ~inn.any(axis=1)
+    if none.any():
+        rs = np.linspace(0, 1, 17)[None, :] * np.maximum(r_grid[none], 4 * h)[:, None]
+        got = solver.contains((c + u[none][:, None, :] * rs[..., None]).reshape(-1, 3)
+                              ).reshape(rs.shape)
+        cand_n = np.concatenate([rs, cand[none]], axis=1)
+        inn_n = np.concatenate([got, inn[none]], axis=1)
+        order = np.argsort(cand_n, axis=1)
+        cand_n = np.take_along_axis(cand_n, order, 1)
+        inn_n = np.take_along_axis(inn_n, order, 1)
+    else:
+        cand_n = inn_n = None
+    lo = np.full(D, np.nan)
+    hi = np.full(D, np.nan)
+
+    def bracket(cands, inns, rows):
+        for r_i, cc, ii in zip(rows, cands, inns):
+            if not ii.any():
+                continue
+            j = len(ii) - 1 - int(np.argmax(ii[::-1]))
+            lo[r_i] = cc[j]
+            hi[r_i] = cc[j + 1] if j + 1 < len(cc) else np.nan
+
+    bracket(cand, inn, np.arange(D))
+    if none.any():
+        bracket(cand_n, inn_n, np.nonzero(none)[0])
+    # extend outward while the last candidate is reached
+    grow = 8 * h
+    for _ in range(8):
+        ext = np.isfinite(lo) & ~np.isfinite(hi)
+        if not ext.any():
+            break
+        r_try = lo[ext] + grow
+        got = solver.contains(c + u[ext] * r_try[:, None])
+        idx = np.nonzero(ext)[0]
+        lo[idx[got]] = r_try[got]
+        hi[idx[~got]] = r_try[~got]
+        grow *= 2
+    ok = np.isfinite(lo) & np.isfinite(hi)
+    for _ in range(refinements):   # batched bisection: 7 interior radii per pass
+        idx = np.nonzero(ok)[0]
+        if idx.size == 0:
+            break
+        fr = np.arange(1, 8) / 8.0
+        rr = lo[idx, None] + (hi[idx] - lo[idx])[:, None] * fr[None, :]
+        got = solver.contains((c + u[idx][:, None, :] * rr[..., None]).reshape(-1, 3)
+                              ).reshape(rr.shape)
+        j = np.where(got.any(axis=1), 6 - np.argmax(got[:, ::-1], axis=1), -1)
+        new_lo = np.where(j >= 0, rr[np.arange(len(idx)), np.maximum(j, 0)], lo[idx])
+        new_hi = np.where(j < 6, rr[np.arange(len(idx)), np.minimum(j + 1, 6)], hi[idx])
+        lo[idx], hi[idx] = new_lo, new_hi
+    reach = np.where(ok, 0.5 * (lo + hi), np.nan)
+    return ProbeResult(u, c, reach, r_grid, r_dom)
+
+
+# ---------------------------------------------------------------- one set
+
+
+@dataclass
+class SetReference:
+    """Reference volume of one set with its interval, and the diagnostics."""
+
+    volume: float
+    lo: float
+    hi: float
+    sample: Sample = field(repr=False)
+    grid_volume: float = 0.0
+
+    @property
+    def miss_rate(self) -> float:
+        return self.sample.calibration.miss_rate
+
+
+def _z(confidence: float) -> float:
+    from scipy.stats import norm
+
+    return float(norm.ppf(0.5 + confidence / 2))
+
+
+def _grid_contains(origin, pitch, grid):
+    origin = np.asarray(origin, float)
+    shape = np.asarray(grid.shape)
+
+    def contains(pts):
+        idx = np.floor((pts - origin) / pitch).astype(np.intp)
+        ok = np.all((idx >= 0) & (idx < shape), axis=1)
+        out = np.zeros(len(pts), dtype=bool)
+        i = idx[ok]
+        out[ok] = grid[i[:, 0], i[:, 1], i[:, 2]]
+        return out
+
+    return contains
+
+
+def reference_set(chains: Sequence[Chain], origin, pitch: float, grid: np.ndarray,
+                  params: VerifyParams | None = None, rng_key: Sequence[int] = (0,)
+                  ) -> SetReference:
+    """The reference volume of the set reached by ``chains`` (their union), sampled around
+    the voxel set (origin, pitch, grid), which only says where to sample."""
+    params = params or VerifyParams()
+    rng = np.random.default_rng([params.seed, *rng_key])
+    solver = Solver.build(chains, params, rng)
+    strata = stratify(origin, pitch, grid, params)
+    sample = sample_set(solver, strata, params, rng)
+    sample.probes = reach_probes(solver, strata, _grid_contains(origin, pitch, grid), params, rng)
+    z_grid = strata.inside[sample.stratum].astype(float)[:, None]
+    integral = np.array([strata.volumes[strata.inside].sum()])
+    est, cov = stratified_estimate(sample, sample.member[:, None].astype(float), z_grid, integral)
+    extra, var_extra = sample.probes.beyond()
+    v = float(est[0] + extra)
+    se = float(np.sqrt(cov[0, 0] + var_extra))
+    zq = _z(params.confidence)
+    return SetReference(v, v - zq * se, v + zq * se, sample,
+                        float(np.count_nonzero(grid)) * pitch ** 3)
+
+
+# ---------------------------------------------------------------- Eq. 2 on the table
+
+
+def _eq2_masks(in_R: np.ndarray, in_H: np.ndarray, in_V: np.ndarray) -> dict[str, np.ndarray]:
+    """Eq. 2: A = R u H, C = R n H, E_V = (R \\ H) n V, E_NV = R \\ (E_V u H).
+
+    Local until workspace/sets.py's ``eq2_masks`` (the single definition) lands."""
+    E_V = in_R & ~in_H & in_V
+    return {"A": in_R | in_H, "C": in_R & in_H, "E_V": E_V, "E_NV": in_R & ~(E_V | in_H)}
+
+
+def eq2_masks(in_R, in_H, in_V):
+    try:
+        from srlplan.workspace.sets import eq2_masks as shared
+    except ImportError:
+        return _eq2_masks(in_R, in_H, in_V)
+    return shared(in_R, in_H, in_V)
+
+
+VERIFIED_SETS = ("H", "R", "A", "C", "E_V", "E_NV")
+PARTS = ("C", "E_V", "E_NV")
+
+
+@dataclass
+class RowReference:
+    """Reference volumes of one row (placement, n) with their covariance, and the signed
+    errors of the engine's volumes against them."""
+
+    placement: str
+    n: int
+    volumes: dict[str, float]
+    cov: np.ndarray            # (6, 6) in VERIFIED_SETS order
+    confidence: float
+
+    def interval(self, name: str) -> tuple[float, float]:
+        k = VERIFIED_SETS.index(name)
+        se = float(np.sqrt(max(self.cov[k, k], 0.0)))
+        zq = _z(self.confidence)
+        return self.volumes[name] - zq * se, self.volumes[name] + zq * se
+
+    def errors(self, engine: dict[str, float]) -> dict[str, dict[str, float]]:
+        """{set: {error, lo, hi}}: (engine - reference) / reference for H, R, A;
+        (engine - reference) / |R|_reference for C, E_V, E_NV (parts of R, as rel_error:
+        the error of w_i). Intervals by the delta method at ``confidence``."""
+        zq = _z(self.confidence)
+        ref = self.volumes
+        r = ref["R"]
+        out = {}
+        for k, name in enumerate(VERIFIED_SETS):
+            g = np.zeros(len(VERIFIED_SETS))
+            if name in PARTS:
+                den = r
+                e = (engine[name] - ref[name]) / den if den > 0 else 0.0
+                g[k] = -1.0 / den if den > 0 else 0.0
+                g[1] = -(engine[name] - ref[name]) / den ** 2 if den > 0 else 0.0
+            else:
+                den = ref[name]
+                e = engine[name] / den - 1.0 if den > 0 else 0.0
+                g[k] = -engine[name] / den ** 2 if den > 0 else 0.0
+            se = float(np.sqrt(max(g @ self.cov @ g, 0.0)))
+            out[name] = {"error": float(e), "lo": float(e - zq * se), "hi": float(e + zq * se)}
+        return out
+
+
+@dataclass
+class Verification:
+    """The verifier's results for a table: one RowReference per row, the per-set samples
+    (R per n in B, H in W) and their diagnostics."""
+
+    rows: dict[tuple[str, int], RowReference]
+    R: dict[int, SetReference]
+    H: SetReference
+    params: VerifyParams
+
+    def diagnostics(self) -> dict:
+        out = {"H": _diag(self.H)}
+        out.update({f"R{n}": _diag(ref) for n, ref in sorted(self.R.items())})
+        return out
+
+
+def _diag(ref: SetReference) -> dict:
+    pr = ref.sample.probes
+    d = pr.drift[np.isfinite(pr.drift)]
+    return {"volume": ref.volume, "lo": ref.lo, "hi": ref.hi, "grid_volume": ref.grid_volume,
+            "ik_miss_rate": ref.miss_rate,
+            "calibration_points": int(ref.sample.calibration.tested.sum()),
+            "reach_drift_median_m": float(np.median(d)) if d.size else None,
+            "reach_drift_p90_m": float(np.percentile(d, 90)) if d.size else None,
+            "probes": int(d.size), "beyond_domain_m3": pr.beyond()[0]}
+
+
+def _row_reference(body, placement: str, T_WB: np.ndarray, R_ref: SetReference, R_grid,
+                   H_ref: SetReference, H_grid, H_solver: Solver, confidence: float
+                   ) -> RowReference:
+    """Eq. 2 on the R sample of this n mapped into W: C, E_V, E_NV are parts of R, so they
+    are estimated on R's strata with H (IK) and V at each point; the engine's voxel-centre
+    classification is the control variate (integral counted from the grids)."""
+    from srlplan.body import in_visual_field
+
+    s = R_ref.sample
+    pts_W = s.points @ T_WB[:3, :3].T + T_WB[:3, 3]
+    in_R = s.member
+    in_H = np.zeros(len(pts_W), bool)
+    in_H[in_R] = H_solver.contains(pts_W[in_R])
+    in_V = in_visual_field(body, pts_W)
+    m = eq2_masks(in_R, in_H, in_V)
+    # control variate: the engine's voxel (in R's grid) with its centre classified
+    gc = _grid_contains(R_grid.origin, R_grid.pitch, R_grid.grid)
+    idx = np.floor((s.points - R_grid.origin) / R_grid.pitch)
+    cen_W = ((idx + 0.5) * R_grid.pitch + R_grid.origin) @ T_WB[:3, :3].T + T_WB[:3, 3]
+    gR = gc(s.points)
+    hc = _grid_contains(H_grid.origin, H_grid.pitch, H_grid.grid)
+    mg = eq2_masks(gR, hc(cen_W), in_visual_field(body, cen_W))
+    vox = (np.argwhere(R_grid.grid) + 0.5) * R_grid.pitch + R_grid.origin
+    vox_W = vox @ T_WB[:3, :3].T + T_WB[:3, 3]
+    mi = eq2_masks(np.ones(len(vox), bool), hc(vox_W), in_visual_field(body, vox_W))
+    dv = R_grid.pitch ** 3
+    cols = ("R", "C", "E_V", "E_NV")
+    z = np.stack([in_R] + [m[c] for c in PARTS], axis=1).astype(float)
+    zg = np.stack([gR] + [mg[c] for c in PARTS], axis=1).astype(float)
+    integral = np.array([len(vox) * dv] + [np.count_nonzero(mi[c]) * dv for c in PARTS])
+    # H misses (calibrated on H's own known points) move points from C to E_V / E_NV:
+    # C / (1 - m_H), and the same amount taken from the E parts in proportion
+    mH = H_ref.miss_rate
+    est, cov = stratified_estimate(s, z, zg, integral)
+    extra, var_extra = s.probes.beyond()
+    est[0] += extra
+    est[3] += extra
+    cov[0, 0] += var_extra
+    if mH > 0 and est[1] > 0:
+        add = est[1] * mH / (1 - mH)
+        e_sum = est[2] + est[3]
+        est[1] += add
+        if e_sum > 0:
+            est[2] -= add * est[2] / e_sum
+            est[3] -= add * est[3] / e_sum
+    vol = dict(zip(cols, (float(v) for v in est)))
+    vol["H"] = H_ref.volume
+    vol["A"] = vol["H"] + vol["R"] - vol["C"]
+    # covariance in VERIFIED_SETS order: H independent of the R sample
+    L = np.zeros((6, 5))  # rows H R A C E_V E_NV; columns R C E_V E_NV H
+    L[0, 4] = 1
+    L[1, 0] = 1
+    L[2, [0, 1, 4]] = [1, -1, 1]
+    L[3, 1] = 1
+    L[4, 2] = 1
+    L[5, 3] = 1
+    se_H = (H_ref.hi - H_ref.lo) / (2 * _z(confidence))
+    full = np.zeros((5, 5))
+    full[:4, :4] = cov
+    full[4, 4] = se_H ** 2
+    return RowReference(placement, 0, vol, L @ full @ L.T,
+                        confidence)
+
+
+def verify_analysis(body, placements: Sequence[str], ns: Sequence[int],
+                    engine_params=None, params: VerifyParams | None = None,
+                    kind: str = "strong", progress: Callable[[int, int], None] | None = None
+                    ) -> Verification:
+    """The reference for every row (placement x n) of ``srlplan analyze``.
+
+    R (per n, in the arm base frame, shared by the placements) and H (in W) are each
+    sampled once around the engine's fine grids; every row then maps R's sample into W
+    and classifies it by H (IK) and V (Eq. 2). Seeded: the same call gives the same
+    numbers. Two worker threads (numpy releases the GIL in the array work)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from srlplan.workspace.sets import (VolumetricParams, human_set, placement_pose,
+                                        resolve_modules, robot_set)
+
+    params = params or VerifyParams()
+    ep = engine_params or VolumetricParams()
+    ns = sorted(set(int(n) for n in ns))
+    specs = resolve_modules([kind] * max(ns))
+    H_grid = human_set(body, ep.human_pitch, ep.human_samples)
+    h_chains = human_chains(body)
+    total = len(ns) + 1 + len(placements) * len(ns)
+    done = [0]
+
+    def tick():
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], total)
+
+    def job_R(n):
+        g = robot_set(specs[:n], ep.robot_resolution, ep.pose_samples)
+        ref = reference_set([robot_chain(specs[:n])], g.origin, g.pitch, g.grid, params, (1, n))
+        tick()
+        return n, g, ref
+
+    def job_H():
+        ref = reference_set(h_chains, H_grid.origin, H_grid.pitch, H_grid.grid, params, (2,))
+        tick()
+        return ref
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        fut_H = pool.submit(job_H)
+        R = {n: (g, ref) for n, g, ref in pool.map(job_R, sorted(ns, reverse=True))}
+        H_ref = fut_H.result()
+        H_solver = Solver.build(h_chains, params, np.random.default_rng([params.seed, 3]))
+
+        def job_row(job):
+            p, n = job
+            g, ref = R[n]
+            row = _row_reference(body, p, placement_pose(body, p), ref, g, H_ref, H_grid,
+                                 H_solver, params.confidence)
+            row.n = n
+            tick()
+            return row
+
+        rows = list(pool.map(job_row, [(p, n) for p in placements for n in ns]))
+    return Verification({(r.placement, r.n): r for r in rows}, {n: R[n][1] for n in ns},
+                        H_ref, params)
