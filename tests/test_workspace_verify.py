@@ -142,7 +142,7 @@ meets the 1 % target (then lower it)."""
 @pytest.mark.parametrize("n", [1, 2, 3])
 def test_engine_R_against_verifier(n):
     from srlplan.modules.types import STRONG
-    from srlplan.workspace.sets import robot_set
+    from srlplan.workspace.volumetric import robot_set
 
     R = robot_set([STRONG] * n, 64, 13)
     ref = reference_set([robot_chain([STRONG] * n)], R.origin, R.pitch, R.grid,

@@ -5,7 +5,9 @@ a list "1,3,5" or one number), --method volumetric|paper, --json (exactly one
 JSON object on stdout), --plot DIR (fig2b.png, fig2c.png), --view FILE (.html: the
 self-contained 3-D page of srlplan.view with every placement and n analysed; .glb: a
 scene of the first placement at the largest n; both draw the volumetric sets). What is
-written is named on stderr. A progress bar on stderr shows any sweep. Bad input exits 2
+written is named on stderr. --verify: each volume against the independent numerical-IK
+reference of srlplan.workspace.verify, with its interval (JSON rows gain verified_error,
+the table a second table). A progress bar on stderr shows any sweep. Bad input exits 2
 with one message.
 """
 
@@ -106,6 +108,27 @@ def _table(result) -> None:
     console.print(build(f"{title}: ratios (Eq. 1-3)", False, True))
 
 
+def _verified_table(result) -> None:
+    """Signed error of each volume against the IK reference, with its interval."""
+    from rich.table import Table
+    from rich.text import Text
+
+    from srlplan.cli.tables import stdout_console
+    from srlplan.errors import printable
+
+    conf = result.verification["params"]["confidence"]
+    t = Table(title=Text(f"Verified error [%] vs the independent IK reference, +- its {conf:.0%} "
+                         "interval; C, E_V, E_NV relative to |R|"), title_justify="left")
+    sets = ("H", "R", "A", "C", "E_V", "E_NV")
+    for col in ("placement", "n", *sets):
+        t.add_column(col, justify="right" if col != "placement" else "left", no_wrap=True)
+    for r in result.rows:
+        e = r["verified_error"]
+        t.add_row(*(Text(c) for c in [printable(r["placement"]), str(r["n"])] + [
+            f"{100 * e[k]['error']:+.2f} ±{50 * (e[k]['hi'] - e[k]['lo']):.2f}" for k in sets]))
+    stdout_console().print(t)
+
+
 @app.command("analyze")
 def analyze_command(
     body: str = typer.Option("average", "--body", help="Body YAML file or body plugin name."),
@@ -119,6 +142,8 @@ def analyze_command(
                                             "arm, C / E_V / E_NV with their volumes, a selector "
                                             "for every placement and n analysed), or .glb (a "
                                             "scene of the first placement at the largest n)."),
+    verify: bool = typer.Option(False, "--verify", help="Check every volume against the "
+                                "independent numerical-IK reference (minutes; seeded)."),
 ) -> None:
     """Workspaces H, R, A, C, E_V, E_NV, ratios r_e, r_ev, r_c and w_i for each placement and n."""
     from srlplan.body import load_body
@@ -149,6 +174,11 @@ def analyze_command(
             bar.update(task, completed=done, total=total)
 
         result = analyze(spec, names, ns, method, progress=progress)
+        if verify:
+            from srlplan.workspace.analysis import verify_result
+
+            bar.update(task, completed=0, total=None)
+            verify_result(result, spec, progress=progress)
         views = []
         if view is not None:  # the view draws the volumetric sets (voxel clouds) in any case
             pairs = [(p, n) for p in names for n in ns] if _is_html(view) else [(names[0], max(ns))]
@@ -181,3 +211,5 @@ def analyze_command(
         typer.echo(json.dumps(result.as_dict()))
     else:
         _table(result)
+        if verify:
+            _verified_table(result)

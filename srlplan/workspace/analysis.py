@@ -29,6 +29,7 @@ from srlplan.workspace.volumetric import (
     VolumetricParams,
     human_set,
     robot_chain,
+    robot_set,
     volumetric_workspace_set,
 )
 
@@ -43,10 +44,15 @@ class AnalysisResult:
     body: str
     method: str
     rows: list[dict] = field(default_factory=list)
+    verification: dict | None = None
+    """Set by :func:`verify_result`: the verifier's parameters and diagnostics."""
 
     def as_dict(self) -> dict:
         """The ``srlplan analyze --json`` object."""
-        return {"body": self.body, "method": self.method, "rows": self.rows}
+        out = {"body": self.body, "method": self.method, "rows": self.rows}
+        if self.verification is not None:
+            out["verification"] = self.verification
+        return out
 
     def row(self, placement: str, n: int) -> dict:
         for r in self.rows:
@@ -165,4 +171,41 @@ def analyze(body, placements: Sequence[str], ns: Sequence[int], method: str = "v
             done += 1
             if progress is not None:
                 progress(done, total)
+    return result
+
+
+def verify_result(result: AnalysisResult, body, params=None, engine_params=None,
+                  kind: str = DEFAULT_KIND,
+                  progress: Callable[[int, int], None] | None = None) -> AnalysisResult:
+    """Add the independent check (srlplan.workspace.verify, issue 14) to every row:
+    ``verified_error`` = {set: {error, lo, hi}} for H R A C E_V E_NV, the signed error of
+    the row's volume against the numerical-IK reference with its interval ((engine -
+    reference) / reference for H, R, A; / |R|_reference for C, E_V, E_NV, like
+    ``rel_error``); and ``result.verification`` (parameters, the reference volumes of every
+    row, the IK's calibration miss rates and the reach drift per set). Works for either
+    method: the reference does not depend on it."""
+    import time
+
+    # start-up time: the verifier (scipy.stats, kd-trees) only loads when asked for
+    from srlplan.workspace.verify import VerifyParams, verify_analysis
+
+    params = params or VerifyParams()
+    ep = engine_params or VolumetricParams()
+    placements = list(dict.fromkeys(r["placement"] for r in result.rows))
+    ns = sorted({int(r["n"]) for r in result.rows})
+    t0 = time.perf_counter()
+    specs = resolve_modules([kind] * max(ns))
+    # the engine's fine grids say where to sample, never what is inside
+    R_grids = {n: robot_set(specs[:n], ep.robot_resolution, ep.pose_samples) for n in ns}
+    H_grid = human_set(body, ep.human_pitch, ep.human_samples)
+    ver = verify_analysis(body, placements, ns, specs, R_grids, H_grid, params, progress)
+    refs = {}
+    for r in result.rows:
+        ref = ver.rows[(r["placement"], int(r["n"]))]
+        r["verified_error"] = ref.errors(r["volumes"])
+        refs[f"{r['placement']} n={r['n']}"] = {
+            k: {"volume": ref.volumes[k], "lo": ref.interval(k)[0], "hi": ref.interval(k)[1]}
+            for k in ref.volumes}
+    result.verification = {"params": params.model_dump(), "seconds": time.perf_counter() - t0,
+                           "sets": ver.diagnostics(), "reference": refs}
     return result

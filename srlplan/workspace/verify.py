@@ -49,6 +49,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+from scipy import ndimage
+from scipy.spatial import cKDTree
+from scipy.stats import norm
+
+from srlplan.body import SIDES, arm_joint_limits, hand_positions, human_model, in_visual_field
+from srlplan.modules.kinematics import module_transform
+from srlplan.workspace.sets import eq2_masks, placement_pose
 
 TOL = 1e-6
 """A point is reached when the tip residual is below this [m]."""
@@ -121,8 +128,6 @@ def robot_chain(specs) -> Chain:
     """The tip of a module stack in its base frame B, with the Jacobian assembled from
     per-module derivatives: d tip / d theta_kj = R_{<k} (dT_k/dtheta_j [s_{k+1}; 1])_{1:3},
     s_{k+1} the tip in module k's top frame (O(n) module evaluations, not O(n^2))."""
-    from srlplan.modules.kinematics import module_transform
-
     specs = list(specs)
     n = len(specs)
     lo = np.concatenate([[s.theta_min] * 3 for s in specs])
@@ -167,8 +172,6 @@ def robot_chain(specs) -> Chain:
 
 def human_chains(body) -> list[Chain]:
     """The two arms' grip centres in W (4-DoF each, joint limits of Eq. 5)."""
-    from srlplan.body import SIDES, arm_joint_limits, hand_positions, human_model
-
     lo, hi = (np.asarray(a, float) for a in arm_joint_limits(body))
     model = human_model(body)
     return [Chain(lambda q, side=side: hand_positions(body, side, q, model), lo, hi)
@@ -271,8 +274,6 @@ class Solver:
     @classmethod
     def build(cls, chains: Sequence[Chain], params: VerifyParams, rng: np.random.Generator,
               cells: int = 48):
-        from scipy.spatial import cKDTree
-
         pools, known, cents, sizes = [], [], [], []
         for ch in chains:
             m = params.pool
@@ -404,8 +405,6 @@ def stratify(origin, pitch: float, grid: np.ndarray, params: VerifyParams) -> St
     """Strata from a voxel set: ``layers`` boundary layers inside and outside (chessboard
     distance in voxels, i.e. 26-neighbour steps), the interior split into ``blocks``^3 spatial
     blocks, an exterior shell ``shell`` voxels deeper. Only where to sample."""
-    from scipy import ndimage
-
     L, S = params.layers, params.shell
     pad = L + S + 2
     g = np.pad(np.asarray(grid, bool), pad)
@@ -674,8 +673,6 @@ class SetReference:
 
 
 def _z(confidence: float) -> float:
-    from scipy.stats import norm
-
     return float(norm.ppf(0.5 + confidence / 2))
 
 
@@ -717,22 +714,6 @@ def reference_set(chains: Sequence[Chain], origin, pitch: float, grid: np.ndarra
 
 
 # ---------------------------------------------------------------- Eq. 2 on the table
-
-
-def _eq2_masks(in_R: np.ndarray, in_H: np.ndarray, in_V: np.ndarray) -> dict[str, np.ndarray]:
-    """Eq. 2: A = R u H, C = R n H, E_V = (R \\ H) n V, E_NV = R \\ (E_V u H).
-
-    Local until workspace/sets.py's ``eq2_masks`` (the single definition) lands."""
-    E_V = in_R & ~in_H & in_V
-    return {"A": in_R | in_H, "C": in_R & in_H, "E_V": E_V, "E_NV": in_R & ~(E_V | in_H)}
-
-
-def eq2_masks(in_R, in_H, in_V):
-    try:
-        from srlplan.workspace.sets import eq2_masks as shared
-    except ImportError:
-        return _eq2_masks(in_R, in_H, in_V)
-    return shared(in_R, in_H, in_V)
 
 
 VERIFIED_SETS = ("H", "R", "A", "C", "E_V", "E_NV")
@@ -813,8 +794,6 @@ def _row_reference(body, placement: str, T_WB: np.ndarray, R_ref: SetReference, 
     """Eq. 2 on the R sample of this n mapped into W: C, E_V, E_NV are parts of R, so they
     are estimated on R's strata with H (IK) and V at each point; the engine's voxel-centre
     classification is the control variate (integral counted from the grids)."""
-    from srlplan.body import in_visual_field
-
     s = R_ref.sample
     pts_W = s.points @ T_WB[:3, :3].T + T_WB[:3, 3]
     in_R = s.member
@@ -871,26 +850,21 @@ def _row_reference(body, placement: str, T_WB: np.ndarray, R_ref: SetReference, 
                         confidence)
 
 
-def verify_analysis(body, placements: Sequence[str], ns: Sequence[int],
-                    engine_params=None, params: VerifyParams | None = None,
-                    kind: str = "strong", progress: Callable[[int, int], None] | None = None
-                    ) -> Verification:
+def verify_analysis(body, placements: Sequence[str], ns: Sequence[int], specs,
+                    R_grids: dict, H_grid, params: VerifyParams | None = None,
+                    progress: Callable[[int, int], None] | None = None) -> Verification:
     """The reference for every row (placement x n) of ``srlplan analyze``.
 
-    R (per n, in the arm base frame, shared by the placements) and H (in W) are each
-    sampled once around the engine's fine grids; every row then maps R's sample into W
-    and classifies it by H (IK) and V (Eq. 2). Seeded: the same call gives the same
-    numbers. Two worker threads (numpy releases the GIL in the array work)."""
+    ``specs``: the module stack (base first, at least max(ns) long); ``R_grids`` {n: voxel
+    set of R_n in B} and ``H_grid`` (in W): the engine's grids, used only to choose where
+    to sample (anything with origin, pitch, grid). R (per n, shared by the placements)
+    and H are each sampled once; every row then maps R's sample into W and classifies it
+    by H (IK) and V (Eq. 2). Seeded: the same call gives the same numbers. Two worker
+    threads (numpy releases the GIL in the array work)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from srlplan.workspace.sets import (VolumetricParams, human_set, placement_pose,
-                                        resolve_modules, robot_set)
-
     params = params or VerifyParams()
-    ep = engine_params or VolumetricParams()
     ns = sorted(set(int(n) for n in ns))
-    specs = resolve_modules([kind] * max(ns))
-    H_grid = human_set(body, ep.human_pitch, ep.human_samples)
     h_chains = human_chains(body)
     total = len(ns) + 1 + len(placements) * len(ns)
     done = [0]
@@ -901,10 +875,10 @@ def verify_analysis(body, placements: Sequence[str], ns: Sequence[int],
             progress(done[0], total)
 
     def job_R(n):
-        g = robot_set(specs[:n], ep.robot_resolution, ep.pose_samples)
+        g = R_grids[n]
         ref = reference_set([robot_chain(specs[:n])], g.origin, g.pitch, g.grid, params, (1, n))
         tick()
-        return n, g, ref
+        return n, ref
 
     def job_H():
         ref = reference_set(h_chains, H_grid.origin, H_grid.pitch, H_grid.grid, params, (2,))
@@ -913,19 +887,17 @@ def verify_analysis(body, placements: Sequence[str], ns: Sequence[int],
 
     with ThreadPoolExecutor(max_workers=2) as pool:
         fut_H = pool.submit(job_H)
-        R = {n: (g, ref) for n, g, ref in pool.map(job_R, sorted(ns, reverse=True))}
+        R = dict(pool.map(job_R, sorted(ns, reverse=True)))
         H_ref = fut_H.result()
         H_solver = Solver.build(h_chains, params, np.random.default_rng([params.seed, 3]))
 
         def job_row(job):
             p, n = job
-            g, ref = R[n]
-            row = _row_reference(body, p, placement_pose(body, p), ref, g, H_ref, H_grid,
-                                 H_solver, params.confidence)
+            row = _row_reference(body, p, placement_pose(body, p), R[n], R_grids[n], H_ref,
+                                 H_grid, H_solver, params.confidence)
             row.n = n
             tick()
             return row
 
         rows = list(pool.map(job_row, [(p, n) for p in placements for n in ns]))
-    return Verification({(r.placement, r.n): r for r in rows}, {n: R[n][1] for n in ns},
-                        H_ref, params)
+    return Verification({(r.placement, r.n): r for r in rows}, R, H_ref, params)
