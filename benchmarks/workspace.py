@@ -1,16 +1,18 @@
-"""Benchmark of the augmentation analysis (issue 2, item 7).
+"""Benchmark of the augmentation analysis (issue 2 item 7, issue 14 item 1).
 
-For each method: wall and CPU time of the full table (4 placements x n = 1..10)
-from a cold cache, and its volume errors against a high-resolution volumetric
-reference (computed once, kept in its own cache folder). Errors: |H|, |R|, |A|
-relative to their reference; |C|, |E_V|, |E_NV| relative to the reference |R|
-(i.e. the error of w_i).
+For each method (volumetric, paper): wall and CPU time of the full table (4 placements x
+n = 1..10) from a cold cache, and every volume's signed error against the independent
+numerical-IK reference of srlplan.workspace.verify (not against the method itself at
+another resolution). Errors: |H|, |R|, |A| relative to their reference; |C|, |E_V|,
+|E_NV| relative to the reference |R| (the error of w_i), each with its interval.
 
-    python benchmarks/workspace.py [--quick] [--ref-cache DIR] [--json]
+    python benchmarks/workspace.py [--quick] [--ref-cache DIR] [--json] [--rows]
     python benchmarks/workspace.py --convergence    # R_n vs resolution / poses, H vs pitch
     python benchmarks/workspace.py --truth 2 3 4    # R_n against a per-voxel IK check
 
-``--quick`` uses a lower-resolution reference (for CI smoke runs).
+``--quick``: smaller verifier samples (for CI smoke runs). ``--ref-cache``: cache folder
+of the engine grids the verifier samples around. ``--rows``: also every row's R and H
+ratio engine / reference for both methods.
 """
 
 from __future__ import annotations
@@ -27,13 +29,14 @@ import numpy as np
 
 from srlplan.body import load_body
 from srlplan.workspace import VolumetricParams, analyze
+from srlplan.workspace.verify import VerifyParams, verify_analysis
 
 PLACEMENTS = ["chest", "back", "leg-front", "leg-side"]
 NS = list(range(1, 11))
-REFERENCE = VolumetricParams(robot_resolution=128, pose_samples=19, human_pitch=0.0075,
-                             human_samples=56)
-QUICK_REFERENCE = VolumetricParams(robot_resolution=96, pose_samples=15, human_pitch=0.01,
-                                   human_samples=48)
+QUICK_VERIFY = VerifyParams(samples=2000, calibration=800, probes=32, pool=60000, rounds=2)
+
+
+SETS = ("H", "R", "A", "C", "E_V", "E_NV")
 
 
 def run(method: str, params, cache_dir: str):
@@ -44,16 +47,43 @@ def run(method: str, params, cache_dir: str):
     return res, time.perf_counter() - t0, time.process_time() - c0
 
 
-def errors(res, ref) -> np.ndarray:
-    """(rows, 6) relative errors in the order H R A C E_V E_NV."""
-    out = []
-    for row in res.rows:
-        r = ref.row(row["placement"], row["n"])["volumes"]
-        v = row["volumes"]
-        e = [abs(v[k] - r[k]) / r[k] if r[k] > 0 else 0.0 for k in ("H", "R", "A")]
-        e += [abs(v[k] - r[k]) / r["R"] for k in ("C", "E_V", "E_NV")]
-        out.append(e)
-    return np.array(out)
+def reference(vparams: VerifyParams, cache_dir: str):
+    """The verifier's reference for every row (sampled around the default volumetric grids,
+    which are cached in ``cache_dir``), and its wall / CPU time."""
+    from srlplan.modules.resolve import resolve_modules
+    from srlplan.workspace.volumetric import human_set, robot_set
+
+    os.environ["SRLPLAN_CACHE_DIR"] = cache_dir
+    body = load_body("average")
+    ep = VolumetricParams()
+    analyze(body, PLACEMENTS[:1], NS, "volumetric", ep)          # the grids, cached
+    specs = resolve_modules(["strong"] * max(NS))
+    R = {n: robot_set(specs[:n], ep.robot_resolution, ep.pose_samples) for n in NS}
+    H = human_set(body, ep.human_pitch, ep.human_samples)
+    t0, c0 = time.perf_counter(), time.process_time()
+    ver = verify_analysis(body, PLACEMENTS, NS, specs, R, H, vparams)
+    return ver, time.perf_counter() - t0, time.process_time() - c0
+
+
+def errors(res, ver) -> list[dict]:
+    """Per row: {set: {error, lo, hi}} of the method's volumes against the reference."""
+    return [ver.rows[(row["placement"], row["n"])].errors(row["volumes"]) for row in res.rows]
+
+
+def summary(method: str, res, ver, wall: float, cpu: float) -> dict:
+    e = errors(res, ver)
+    out = {"method": method, "wall_s": wall, "cpu_s": cpu}
+    for k in SETS:
+        err = np.array([x[k]["error"] for x in e])
+        sure = np.array([x[k]["lo"] > 0 or x[k]["hi"] < 0 for x in e])
+        worst = int(np.abs(err).argmax())
+        out[f"max_err_{k}"] = float(np.abs(err).max())
+        out[f"median_err_{k}"] = float(np.median(err))
+        out[f"worst_{k}"] = f"{res.rows[worst]['placement']} n={res.rows[worst]['n']}"
+        out[f"rows_outside_interval_{k}"] = int(sure.sum())
+    out["max_err_all"] = max(out[f"max_err_{k}"] for k in SETS)
+    out["max_rel_error_estimate"] = float(max(r["rel_error"] for r in res.rows))
+    return out
 
 
 def convergence() -> None:
@@ -140,6 +170,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--ref-cache", default=str(Path(tempfile.gettempdir()) / "srlplan-bench-ref"))
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--rows", action="store_true")
     ap.add_argument("--convergence", action="store_true")
     ap.add_argument("--truth", type=int, nargs="+", metavar="N")
     args = ap.parse_args(argv)
@@ -149,37 +180,56 @@ def main(argv=None) -> int:
     if args.convergence:
         convergence()
         return 0
-    ref_params = QUICK_REFERENCE if args.quick else REFERENCE
-    ref, t_ref, _ = run("volumetric", ref_params, args.ref_cache)
-    rows = []
+    vparams = QUICK_VERIFY if args.quick else VerifyParams()
+    ver, t_ref, c_ref = reference(vparams, args.ref_cache)
+    rows, results = [], {}
     for method, params in (("volumetric", VolumetricParams()), ("paper", None)):
         with tempfile.TemporaryDirectory() as cold:
             res, wall, cpu = run(method, params, cold)
-        e = errors(res, ref)
-        est = np.array([r["rel_error"] for r in res.rows])
-        rows.append({"method": method, "wall_s": wall, "cpu_s": cpu,
-                     "max_err_R": float(e[:, 1].max()), "median_err_R": float(np.median(e[:, 1])),
-                     "max_err_H": float(e[:, 0].max()), "max_err_A": float(e[:, 2].max()),
-                     "max_err_w": float(e[:, 3:].max()), "median_err_w": float(np.median(e[:, 3:])),
-                     "max_err_all": float(e.max()), "max_rel_error_estimate": float(est.max()),
-                     "worst_row": res.rows[int(e.max(axis=1).argmax())]["placement"] + " n="
-                     + str(res.rows[int(e.max(axis=1).argmax())]["n"])})
+        results[method] = res
+        rows.append(summary(method, res, ver, wall, cpu))
+    per_row = [{"placement": r["placement"], "n": r["n"],
+                **{f"{m}_{k}": results[m].row(r["placement"], r["n"])["volumes"][k]
+                   / ver.rows[(r["placement"], r["n"])].volumes[k]
+                   for m in results for k in ("R", "H")},
+                "reference": ver.rows[(r["placement"], r["n"])].volumes}
+               for r in results["volumetric"].rows]
     if args.json:
-        print(json.dumps({"reference": ref_params.model_dump(), "reference_time_s": t_ref,
-                          "rows": rows}))
+        print(json.dumps({"verifier": vparams.model_dump(), "reference_time_s": t_ref,
+                          "reference_cpu_s": c_ref, "sets": ver.diagnostics(), "rows": rows,
+                          "per_row": per_row}))
         return 0
     from rich.console import Console
     from rich.table import Table
 
-    t = Table(title=f"Workspace table (4 placements x n=1..10), cold cache; reference "
-                    f"{ref_params.model_dump()}")
-    cols = ["method", "wall_s", "cpu_s", "max_err_R", "median_err_R", "max_err_H", "max_err_A",
-            "max_err_w", "median_err_w", "max_rel_error_estimate", "worst_row"]
+    con = Console(width=220)
+    t = Table(title=f"Workspace table (4 placements x n=1..10), cold cache, against the IK "
+                    f"reference ({t_ref:.0f} s wall, {c_ref:.0f} CPU-s; {vparams.model_dump()})")
+    cols = ["method", "wall_s", "cpu_s"] + [f"max_err_{k}" for k in SETS] + \
+        [f"median_err_{k}" for k in ("R", "H", "C", "E_V")] + ["worst_R", "max_rel_error_estimate"]
     for c in cols:
         t.add_column(c, justify="right")
     for r in rows:
         t.add_row(*(f"{r[c]:.3g}" if isinstance(r[c], float) else str(r[c]) for c in cols))
-    Console(width=220).print(t)
+    con.print(t)
+    d = Table(title="Verifier diagnostics per set (reference volume, IK miss rate on known "
+                    "points, reach drift = grid reach - IK reach)")
+    for c in ("set", "reference m3", "interval", "grid m3", "miss", "drift med cm", "drift p90 cm"):
+        d.add_column(c, justify="right")
+    for name, x in ver.diagnostics().items():
+        d.add_row(name, f"{x['volume']:.4g}", f"[{x['lo']:.4g}, {x['hi']:.4g}]",
+                  f"{x['grid_volume']:.4g}", f"{x['ik_miss_rate']:.2%}",
+                  f"{100 * (x['reach_drift_median_m'] or 0):.2f}",
+                  f"{100 * (x['reach_drift_p90_m'] or 0):.2f}")
+    con.print(d)
+    if args.rows:
+        pr = Table(title="Engine / reference per row")
+        for c in ("placement", "n", "volumetric R", "paper R", "volumetric H", "paper H"):
+            pr.add_column(c, justify="right")
+        for r in per_row:
+            pr.add_row(r["placement"], str(r["n"]), *(f"{r[k]:.4f}" for k in
+                       ("volumetric_R", "paper_R", "volumetric_H", "paper_H")))
+        con.print(pr)
     return 0
 
 

@@ -12,6 +12,12 @@ import pytest
 
 from srlplan.workspace.verify import Chain, VerifyParams, reference_set, robot_chain, solve_ik
 
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path_factory, monkeypatch):
+    # shared with the other workspace tests: a warm cache of the engine's grids
+    monkeypatch.setenv("SRLPLAN_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "srlplan-cache"))
+
 R_IN, R_OUT = 0.3, 0.5
 SHELL = 4.0 / 3.0 * np.pi * (R_OUT ** 3 - R_IN ** 3)
 PITCH = 0.02
@@ -153,3 +159,34 @@ def test_engine_R_against_verifier(n):
     if n == 1:
         assert lo - 0.005 <= 0 <= hi + 0.005
     assert lo < TOL_R and hi > -TOL_R
+
+
+def test_verifier_is_seeded_and_deterministic():
+    o, p, g = shell_grid()
+    params = FAST.model_copy(update={"samples": 600, "calibration": 100, "probes": 8})
+    a = reference_set([shell_chain()], o, p, g, params, (11,))
+    b = reference_set([shell_chain()], o, p, g, params, (11,))
+    assert (a.volume, a.lo, a.hi) == (b.volume, b.lo, b.hi)
+
+
+def test_analyze_verify_json_adds_verified_error_and_keeps_every_key(capsys):
+    import json
+
+    from srlplan.cli.main import main
+
+    argv = ["analyze", "--json", "--modules", "1", "--placements", "chest"]
+    assert main(argv) == 0
+    base = json.loads(capsys.readouterr().out)
+    assert main(argv + ["--verify"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    row, row0 = out["rows"][0], base["rows"][0]
+    assert {k: v for k, v in row.items() if k != "verified_error"} == row0
+    ve = row["verified_error"]
+    assert set(ve) == {"H", "R", "A", "C", "E_V", "E_NV"}
+    for k, e in ve.items():
+        assert e["lo"] <= e["error"] <= e["hi"]
+        assert e["hi"] - e["lo"] < 0.05, k
+    # R_1 is exact in the engine and H within 0.1 % (issue 14): both inside their interval
+    assert ve["R"]["lo"] - 0.005 < 0 < ve["R"]["hi"] + 0.005
+    assert ve["H"]["lo"] < 0.005 and ve["H"]["hi"] > -0.005
+    assert out["verification"]["sets"]["R1"]["ik_miss_rate"] < 0.02
