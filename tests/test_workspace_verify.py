@@ -132,9 +132,10 @@ def test_ik_reaches_tips_and_rejects_far_points():
     x = ch.sample(rng, 300)
     tips = ch.position(x)
     start = np.clip(x + rng.normal(0, 0.05, x.shape), ch.lo, ch.hi)
-    found, res = solve_ik(ch, tips, start)
+    found, res, xs = solve_ik(ch, tips, start)
     assert found.mean() > 0.95
-    far, _ = solve_ik(ch, tips * 3.0, start)
+    assert np.allclose(ch.position(xs[found]), tips[found], atol=2e-6)
+    far, _, _ = solve_ik(ch, tips * 3.0, start)
     assert not far.any()
 
 

@@ -182,9 +182,9 @@ def human_chains(body) -> list[Chain]:
 
 
 def solve_ik(chain: Chain, targets: np.ndarray, x0: np.ndarray, iterations: int = 60,
-             tol: float = TOL) -> tuple[np.ndarray, np.ndarray]:
+             tol: float = TOL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Is tip(x) = target for some x in the box, starting from x0? (bool (M,), the final
-    residual [m] (M,)).
+    residual [m] (M,), the final x (M, d)).
 
     Box-constrained Levenberg-Marquardt, vectorised over the points: minimum-norm step
     dx = J_F^T (J_F J_F^T + lam I)^-1 (-f) over the free angles F (an angle at a bound
@@ -234,7 +234,7 @@ def solve_ik(chain: Chain, targets: np.ndarray, x0: np.ndarray, iterations: int 
         hist[active] = np.c_[hist[active, 1:], cur]
         stalled = (it >= 6) & (cur > 0.99 * hist[active, 0])
         active = active[~(found[active] | stalled)]
-    return found, f_now
+    return found, f_now, x
 
 
 def _rank_in_cell(lin: np.ndarray, use: np.ndarray, rng: np.random.Generator):
@@ -315,7 +315,7 @@ class Solver:
                         continue
                     idx = tree.query(pts[todo], k=r + 1)[1]
                     idx = idx if r == 0 else idx[:, r]
-                    f, res = solve_ik(ch, pts[todo], x[idx], self.iterations)
+                    f, res, _ = solve_ik(ch, pts[todo], x[idx], self.iterations)
                     found[todo] = f
                     best[todo] = np.minimum(best[todo], res)
         return found
