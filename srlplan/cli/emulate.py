@@ -127,7 +127,8 @@ def emulate(
                        + "; Ctrl-C to stop", err=True)
             if plan is not None:
                 typer.echo(f"run the plan on it: srlplan run {plan} --hardware robogami-serial "
-                           f"--port {link if link else slave}", err=True)
+                           f"--port {link if link else slave}"
+                           + ("" if no_imu else " --observer board-imu"), err=True)
             emu.run(duration)
     finally:
         signal.signal(signal.SIGTERM, previous)
