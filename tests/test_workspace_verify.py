@@ -178,7 +178,7 @@ def test_analyze_verify_json_adds_verified_error_and_keeps_every_key(capsys):
     argv = ["analyze", "--json", "--modules", "1", "--placements", "chest"]
     assert main(argv) == 0
     base = json.loads(capsys.readouterr().out)
-    assert main(argv + ["--verify"]) == 0
+    assert main(argv + ["--verify", "--verify-samples", "2000"]) == 0
     out = json.loads(capsys.readouterr().out)
     row, row0 = out["rows"][0], base["rows"][0]
     assert {k: v for k, v in row.items() if k != "verified_error"} == row0
@@ -191,3 +191,11 @@ def test_analyze_verify_json_adds_verified_error_and_keeps_every_key(capsys):
     assert ve["R"]["lo"] - 0.005 < 0 < ve["R"]["hi"] + 0.005
     assert ve["H"]["lo"] < 0.005 and ve["H"]["hi"] > -0.005
     assert out["verification"]["sets"]["R1"]["ik_miss_rate"] < 0.02
+
+
+def test_verify_samples_out_of_range_is_bad_input(capsys):
+    from srlplan.cli.main import main
+
+    assert main(["analyze", "--modules", "1", "--verify", "--verify-samples", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "--verify-samples" in err and "100..1000000" in err

@@ -144,6 +144,9 @@ def analyze_command(
                                             "scene of the first placement at the largest n)."),
     verify: bool = typer.Option(False, "--verify", help="Check every volume against the "
                                 "independent numerical-IK reference (minutes; seeded)."),
+    verify_samples: int = typer.Option(6000, "--verify-samples", help="IK points per set for "
+                                       "--verify (the interval shrinks as 1/sqrt; time grows "
+                                       "linearly)."),
 ) -> None:
     """Workspaces H, R, A, C, E_V, E_NV, ratios r_e, r_ev, r_c and w_i for each placement and n."""
     from srlplan.body import load_body
@@ -152,6 +155,9 @@ def analyze_command(
     if method not in METHODS:
         raise SrlplanInputError("<cli>", "--method", f"unknown method {method!r}; expected one of "
                                 f"{', '.join(METHODS)}")
+    if not 100 <= verify_samples <= 1_000_000:
+        raise SrlplanInputError("<cli>", "--verify-samples", f"{verify_samples} out of range; "
+                                "expected 100..1000000 IK points per set")
     ns = parse_modules(modules, MAX_MODULES)
     if Path(body).is_file():
         from srlplan.cli.files import check_file_kind
@@ -176,9 +182,10 @@ def analyze_command(
         result = analyze(spec, names, ns, method, progress=progress)
         if verify:
             from srlplan.workspace.analysis import verify_result
+            from srlplan.workspace.verify import VerifyParams
 
             bar.update(task, completed=0, total=None)
-            verify_result(result, spec, progress=progress)
+            verify_result(result, spec, VerifyParams(samples=verify_samples), progress=progress)
         views = []
         if view is not None:  # the view draws the volumetric sets (voxel clouds) in any case
             pairs = [(p, n) for p in names for n in ns] if _is_html(view) else [(names[0], max(ns))]
