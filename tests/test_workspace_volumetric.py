@@ -39,11 +39,11 @@ def test_error_estimates_are_bounded(sets):
 
 
 def test_cache_hit_is_identical_and_writes_files(body, cache_dir, sets):
-    files = list((cache_dir / "workspace").glob("*.npz"))
+    files = list((cache_dir / "workspace").glob("*.entry"))
     assert files
     again = workspace_set(body, "chest", ("strong",) * 4, params=FAST)
     assert again.volumes == sets["chest"].volumes
-    assert len(list((cache_dir / "workspace").glob("*.npz"))) == len(files)
+    assert len(list((cache_dir / "workspace").glob("*.entry"))) == len(files)
 
 
 def test_cache_key_depends_on_everything():
@@ -71,7 +71,7 @@ def test_module_with_other_dimensions_changes_r(body, cache_dir):
 def test_corrupt_cache_entry_is_recomputed(body, tmp_path, monkeypatch):
     monkeypatch.setenv("SRLPLAN_CACHE_DIR", str(tmp_path))
     first = workspace_set(body, "back", ("strong",) * 2, params=FAST)
-    for f in (tmp_path / "workspace").glob("*.npz"):
+    for f in (tmp_path / "workspace").glob("*.entry"):
         f.write_bytes(b"not a zip file")
     again = workspace_set(body, "back", ("strong",) * 2, params=FAST)
     assert again.volumes == pytest.approx(first.volumes)
