@@ -81,7 +81,7 @@ def _write(tmp_path, data):
     (lambda d: d["tasks"]["posture"].update(stifness=1.0), "tasks.posture.stifness", "unknown key"),
     (lambda d: d["tasks"]["posture"].update(joint_weights=[1.0] * 4), "", "needs 6 values"),
     (lambda d: d["solver"].update(plugin="gurobi"), "solver.plugin", "daqp"),
-    (lambda d: d["solver"].update(dt=-0.01), "solver.dt", "greater than 0"),
+    (lambda d: d["solver"].update(dt=-0.01), "solver.dt", "greater than or equal to 0.005"),
     (lambda d: d["tasks"]["end_effector"].update(position_dim_weight=[1, -1, 1]),
      "tasks.end_effector.position_dim_weight", "dim weights"),
     (lambda d: d["constraints"]["self_collision"].update(pairs=[
@@ -156,3 +156,110 @@ def test_motor_box_implies_the_default_hinge_limits():
         th = np.vstack([corners, rng.uniform(a, b, (20000, 3))])
         g = np.stack(hinge_constraints((th[:, 0], th[:, 1], th[:, 2]), spec))
         assert g.min() > 0
+
+
+# ---- plans as hostile input (issue 11 item 5) -------------------------------------------
+import copy  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from srlplan.cli.main import main  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_runtime_cli import _plan  # noqa: E402
+
+
+def _plan_data(tmp_path):
+    data = yaml.safe_load(_plan(tmp_path, name="base.yaml").read_text())
+    data["controller"]["solver"]["jit"] = False  # hundreds of QPs: no C compiler per example
+    return data
+
+
+def _run(tmp_path, data, capsys):
+    path = tmp_path / "hostile.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    code = main(["run", str(path), "--hardware", "sim", "--duration", "0.05", "--no-realtime",
+                 "--no-log"])
+    return code, capsys.readouterr(), path
+
+
+def _set(data, dotted, value):
+    node = data
+    keys = dotted.split(".")
+    for k in keys[:-1]:
+        node = node[int(k)] if isinstance(node, list) else node[k]
+    node[int(keys[-1]) if isinstance(node, list) else keys[-1]] = value
+
+
+@pytest.mark.parametrize("field, value, needle", [
+    ("solver.dt", 1e-5, "greater than or equal to 0.005"),
+    ("tasks.keep_orientation.world_axis", [float("nan"), 0, 1], "finite"),
+    ("tasks.end_effector.tip_offset", [float("nan"), 0, 0], "finite"),
+    ("tasks.posture.weight", float("inf"), "finite"),
+    ("constraints.hinge_limits.min_deg", float("nan"), "finite"),
+    ("constraints.joint_limits.margin_deg", float("inf"), "finite"),
+    ("constraints.joint_limits.margin_deg", 25.0, "less than or equal to 20"),
+    ("solver.options", {"bogus_option": 1}, "unknown or unsupported option 'bogus_option'"),
+    ("solver.options", {"daqp": {"iter_limit": -1}}, "daqp.iter_limit"),
+    ("tasks.trajectory.stiffness", 250.0, "less than or equal to 200"),
+    ("solver.dt", 0.05, "less than or equal to 0.02"),
+])
+def test_hostile_plan_fields_are_located_input_errors(tmp_path, capsys, field, value, needle):
+    data = _plan_data(tmp_path)
+    _set(data["controller"], field, value)
+    code, out, path = _run(tmp_path, data, capsys)
+    assert code == 2, out.err
+    lines = out.err.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and needle in lines[0], out.err
+    top = field.split(".")[0]
+    assert f"controller.{top}" in lines[0]
+
+
+def test_gain_above_one_over_dt_is_refused(tmp_path, capsys):
+    data = _plan_data(tmp_path)
+    data["controller"]["solver"]["dt"] = 0.02
+    data["controller"]["tasks"]["trajectory"]["stiffness"] = 60.0
+    code, out, path = _run(tmp_path, data, capsys)
+    assert code == 2 and "overshoots in one tick" in out.err and str(path) in out.err
+
+
+def _leaves(node, prefix=""):
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _leaves(v, f"{prefix}{k}.")
+    elif isinstance(node, list) and node and not isinstance(node[0], (dict, list)):
+        yield prefix[:-1]
+        for i, v in enumerate(node):
+            yield from _leaves(v, f"{prefix}{i}.")
+    else:
+        yield prefix[:-1]
+
+
+HOSTILE = st.one_of(
+    st.sampled_from([float("nan"), float("inf"), -float("inf"), 1e-5, 0, -1, 1e308, -1e308,
+                     10 ** 30, True, None, "", "[red]x[/red]", "\x1b[2J", [], {}, [float("nan"), 0, 1],
+                     [0, 0, 0], [1e-300, 0, 0], {"bogus_option": 1}, {"a": {"b": {"c": 1}}}]),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(-10 ** 20, 10 ** 20),
+    st.text(max_size=20))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_no_controller_field_reaches_an_internal_error(tmp_path, capsys, data):
+    """Any controller field of a valid plan set to a hostile value: `srlplan run` on sim
+    exits 0 (the value is fine, the run holds or moves) or 2 (a located input error),
+    never 70 and never a traceback."""
+    base = _plan_data(tmp_path)
+    leaves = sorted(set(_leaves(base["controller"])) - {""})
+    plan = copy.deepcopy(base)
+    for _ in range(data.draw(st.integers(1, 3))):
+        _set(plan["controller"], data.draw(st.sampled_from(leaves)), data.draw(HOSTILE))
+    code, out, _ = _run(tmp_path, plan, capsys)
+    assert code in (0, 2), out.err
+    assert "Traceback" not in out.err and "internal error" not in out.err
+    if code == 2:
+        assert len(out.err.strip().splitlines()) == 1, out.err

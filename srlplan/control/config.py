@@ -44,8 +44,20 @@ DEFAULT_PLUGIN = "daqp"
 """Default QP plugin, chosen from ``benchmarks/qp.py`` (see docs/control.md)."""
 
 
+MAX_WEIGHT = 1e9
+"""Largest task weight (the defaults span 1-1e5; beyond 1e9 the QP's conditioning is gone)."""
+MAX_STIFFNESS = 200.0
+"""Largest task gain [1/s]: 1 / dt at 200 Hz (a gain above 1 / dt overshoots in one tick;
+checked against the configured dt too)."""
+MIN_DT, MAX_DT = 0.005, 0.02
+"""Control period bounds [s]: the joint-state rate (200 Hz) and the 50 Hz under which the
+board's 25 ms watchdog would trip (docs/protocol.md)."""
+MAX_JOINTS = 300
+
+
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # plans are hostile input: no unknown keys, no NaN or infinities in any number
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 # --------------------------------------------------------------------------- tasks
@@ -58,35 +70,50 @@ class PostureTask(_Model):
     active weight, far below it, so they never dominate the solution.
     """
 
-    weight: float = Field(1.0, ge=0, description="Task weight (see docs/control.md on scaling).")
-    stiffness: float = Field(1.0, ge=0, description="Gain toward the posture target [1/s].")
+    weight: float = Field(1.0, ge=0, le=MAX_WEIGHT,
+            description="Task weight (see docs/control.md on scaling).")
+    stiffness: float = Field(1.0, ge=0, le=MAX_STIFFNESS,
+            description="Gain toward the posture target [1/s].")
     joint_weights: list[float] | None = Field(
-        None, description="Per-motor weights (3n values, module-major); None = all 1.")
+        None, max_length=MAX_JOINTS, description="Per-motor weights (3n values, module-major; "
+        "0 to 1e6); None = all 1.")
     passive_weight: float = Field(
         1e-3, ge=0, le=1, description="Weight of each passive hinge coordinate relative to an "
         "active motor (paper: 'significantly lower').")
     target_deg: list[float] | None = Field(
-        None, description="Posture target, 3n motor angles [deg]; None = the posture at reset.")
+        None, max_length=MAX_JOINTS, description="Posture target, 3n motor angles [deg] "
+        "(-180 to 180); None = the posture at reset.")
 
     @field_validator("joint_weights")
     @classmethod
     def _non_negative(cls, v):
-        if v is not None and any(w < 0 for w in v):
-            raise ValueError("joint weights must be >= 0")
+        if v is not None and any(w < 0 or w > 1e6 for w in v):
+            raise ValueError("joint weights must be between 0 and 1e6")
+        return v
+
+    @field_validator("target_deg")
+    @classmethod
+    def _angles(cls, v):
+        if v is not None and any(abs(a) > 180.0 for a in v):
+            raise ValueError("posture target angles must be between -180 and 180 deg")
         return v
 
 
 class EndEffectorTask(_Model):
     """End-effector position and orientation task on the tip of the outermost module."""
 
-    position_weight: float = Field(1e5, ge=0, description="Weight of the position objective "
-                                   "(residual in m/s; J is ~0.05 m/rad, hence the size).")
-    position_stiffness: float = Field(10.0, ge=0, description="Position gain [1/s].")
+    position_weight: float = Field(1e5, ge=0, le=MAX_WEIGHT,
+            description="Weight of the position objective (residual in m/s; J is ~0.05 "
+                        "m/rad, hence the size).")
+    position_stiffness: float = Field(10.0, ge=0, le=MAX_STIFFNESS,
+            description="Position gain [1/s].")
     position_dim_weight: Vec3 = Field((1.0, 1.0, 1.0), description="Per-axis weights (x, y, z) "
                                       "in the command's frame, like mc_rtc dimWeight; 0 frees "
                                       "an axis.")
-    orientation_weight: float = Field(1e3, ge=0, description="Weight of the orientation objective.")
-    orientation_stiffness: float = Field(10.0, ge=0, description="Orientation gain [1/s].")
+    orientation_weight: float = Field(1e3, ge=0, le=MAX_WEIGHT,
+            description="Weight of the orientation objective.")
+    orientation_stiffness: float = Field(10.0, ge=0, le=MAX_STIFFNESS,
+            description="Orientation gain [1/s].")
     orientation_dim_weight: Vec3 = Field((1.0, 1.0, 1.0), description="Per-axis weights of the "
                                          "orientation error (rotation vector components).")
     tip_offset: Vec3 = Field((0.0, 0.0, 0.0), description="End-effector point in the top face "
@@ -95,8 +122,15 @@ class EndEffectorTask(_Model):
     @field_validator("position_dim_weight", "orientation_dim_weight")
     @classmethod
     def _mask(cls, v):
-        if any(w < 0 for w in v):
-            raise ValueError("dim weights must be >= 0")
+        if any(w < 0 or w > 1e6 for w in v):
+            raise ValueError("dim weights must be between 0 and 1e6")
+        return v
+
+    @field_validator("tip_offset")
+    @classmethod
+    def _near(cls, v):
+        if math.sqrt(sum(c * c for c in v)) > 1.0:
+            raise ValueError("tip_offset must be within 1 m of the last module's top face")
         return v
 
 
@@ -104,8 +138,8 @@ class CirclePath(_Model):
     """A circle traversed at constant speed (the fondue-stirring path)."""
 
     centre: Vec3 = Field(description="Circle centre [m] in ``frame``.")
-    radius: float = Field(0.03, gt=0, description="Radius [m].")
-    period_s: float = Field(4.0, gt=0, description="Time per revolution [s].")
+    radius: float = Field(0.03, gt=0, le=1.0, description="Radius [m].")
+    period_s: float = Field(4.0, ge=0.1, le=3600.0, description="Time per revolution [s].")
     normal: Vec3 = Field((0.0, 0.0, 1.0), description="Axis of the circle's plane.")
     frame: Literal["world", "base"] = Field("world", description="Frame of centre and normal.")
 
@@ -114,6 +148,13 @@ class CirclePath(_Model):
     def _unit(cls, v):
         if math.sqrt(sum(c * c for c in v)) < 1e-9:
             raise ValueError("normal must be a non-zero vector")
+        return v
+
+    @field_validator("centre")
+    @classmethod
+    def _within_reach(cls, v):
+        if any(abs(c) > 10.0 for c in v):
+            raise ValueError("centre coordinates must be within 10 m")
         return v
 
     def sample(self, t):
@@ -142,8 +183,9 @@ class TrajectoryTask(_Model):
 
     enabled: bool = Field(False, description="Use the trajectory weights for feed-forward "
                           "commands.")
-    weight: float = Field(1e5, ge=0, description="Weight of the tracking objective.")
-    stiffness: float = Field(20.0, ge=0, description="Feedback gain on the position error [1/s].")
+    weight: float = Field(1e5, ge=0, le=MAX_WEIGHT, description="Weight of the tracking objective.")
+    stiffness: float = Field(20.0, ge=0, le=MAX_STIFFNESS,
+            description="Feedback gain on the position error [1/s].")
     path: CirclePath | None = Field(None, description="Reference path for autonomous interfaces.")
 
 
@@ -157,8 +199,9 @@ class KeepOrientationTask(_Model):
     """
 
     enabled: bool = Field(False, description="Add the keep-orientation objective.")
-    weight: float = Field(1e3, ge=0, description="Task weight.")
-    stiffness: float = Field(20.0, ge=0, description="Gain on the tilt error [1/s].")
+    weight: float = Field(1e3, ge=0, le=MAX_WEIGHT, description="Task weight.")
+    stiffness: float = Field(20.0, ge=0, le=MAX_STIFFNESS,
+            description="Gain on the tilt error [1/s].")
     body_axis: Vec3 = Field((0.0, 0.0, 1.0), description="Tool axis in the end-effector frame.")
     world_axis: Vec3 = Field((0.0, 0.0, 1.0), description="Target direction in the world frame.")
     mount_feedforward: bool = Field(True, description="Compensate the mount's rotation rate.")
@@ -178,8 +221,9 @@ class KeepOrientationTask(_Model):
 class JointTask(_Model):
     """Joint-space task for ``joint_position`` / ``joint_velocity`` / ``hold`` commands."""
 
-    weight: float = Field(1e2, ge=0, description="Task weight.")
-    stiffness: float = Field(10.0, ge=0, description="Gain toward the commanded angles [1/s].")
+    weight: float = Field(1e2, ge=0, le=MAX_WEIGHT, description="Task weight.")
+    stiffness: float = Field(10.0, ge=0, le=MAX_STIFFNESS,
+            description="Gain toward the commanded angles [1/s].")
 
 
 class Tasks(_Model):
@@ -194,7 +238,8 @@ class Tasks(_Model):
     keep_orientation: KeepOrientationTask = Field(default_factory=KeepOrientationTask,
                                                   description="Tool axis kept on a world axis.")
     joint: JointTask = Field(default_factory=JointTask, description="Joint-space commands.")
-    regularisation: float = Field(1e-4, gt=0, description="Damping on ||dtheta||^2 (conditioning).")
+    regularisation: float = Field(1e-4, gt=0, le=1e3,
+        description="Damping on ||dtheta||^2 (conditioning).")
 
 
 # ----------------------------------------------------------------------- constraints
@@ -204,11 +249,12 @@ class JointLimits(_Model):
     recovery_gain: float = Field(0.5, gt=0, le=1, description="Outside the range (a measured "
                                  "overshoot): fraction of the way back covered per step. Inside "
                                  "it, position limits are a braking-distance velocity bound.")
-    margin_deg: float = Field(0.5, ge=0, description="Margin inside the module's motor range "
-                              "[deg].")
+    margin_deg: float = Field(0.5, ge=0, le=20.0,
+        description="Margin inside the module's motor range [deg].")
     velocity_scale: float = Field(0.8, gt=0, le=1, description="Fraction of the motor no-load "
                                   "speed allowed.")
-    acceleration: float = Field(60.0, gt=0, description="Motor acceleration limit [rad/s^2].")
+    acceleration: float = Field(60.0, gt=0, le=1e4,
+        description="Motor acceleration limit [rad/s^2].")
 
 
 class HingeLimits(_Model):
@@ -223,8 +269,10 @@ class HingeLimits(_Model):
     """
 
     enabled: bool = Field(True, description="Add the hinge rows (up to 6 per module).")
-    min_deg: float | None = Field(None, description="Lower fold limit [deg]; None = legs default.")
-    max_deg: float | None = Field(None, description="Upper fold limit [deg]; None = legs default.")
+    min_deg: float | None = Field(None, ge=0.0, le=180.0,
+        description="Lower fold limit [deg]; None = legs default.")
+    max_deg: float | None = Field(None, ge=0.0, le=180.0,
+        description="Upper fold limit [deg]; None = legs default.")
     gain: float = Field(0.5, gt=0, le=1, description="Fraction of the distance to a limit per "
                         "step.")
     skip_implied: bool = Field(True, description="Leave out rows whose limits the motor box "
@@ -265,9 +313,9 @@ class CollisionPair(_Model):
 
     body_a: str = Field(description="First body, e.g. 'plate0' or 'm1.leg2.upper'.")
     body_b: str = Field(description="Second body.")
-    interaction_distance: float = Field(0.05, gt=0, description="iDist [m].")
-    safety_distance: float = Field(0.01, ge=0, description="sDist [m].")
-    damping: float = Field(0.0, ge=0, description="xi [m/s]; 0 = automatic (mc_rtc).")
+    interaction_distance: float = Field(0.05, gt=0, le=0.5, description="iDist [m].")
+    safety_distance: float = Field(0.01, ge=0, le=0.5, description="sDist [m].")
+    damping: float = Field(0.0, ge=0, le=10.0, description="xi [m/s]; 0 = automatic (mc_rtc).")
 
     @model_validator(mode="after")
     def _order(self):
@@ -285,15 +333,16 @@ class SelfCollision(_Model):
     pairs: list[CollisionPair] | None = Field(
         None, description="Explicit pairs; None = the minimal set (non-adjacent plates, legs "
         "against plates of other modules) with the defaults below.")
-    interaction_distance: float = Field(0.05, gt=0, description="Default iDist [m].")
-    safety_distance: float = Field(0.01, ge=0, description="Default sDist [m].")
-    damping: float = Field(0.0, ge=0, description="Default damping [m/s]; 0 = automatic.")
-    automatic_damping_offset: float = Field(0.02, ge=0, description="xi_off of the automatic "
-                                            "damping [m/s].")
+    interaction_distance: float = Field(0.05, gt=0, le=0.5, description="Default iDist [m].")
+    safety_distance: float = Field(0.01, ge=0, le=0.5, description="Default sDist [m].")
+    damping: float = Field(0.0, ge=0, le=10.0, description="Default damping [m/s]; 0 = automatic.")
+    automatic_damping_offset: float = Field(0.02, ge=0, le=1.0,
+        description="xi_off of the automatic damping [m/s].")
     max_active_pairs: int = Field(8, ge=1, le=64, description="QP rows reserved for the nearest "
                                   "pairs (fixed sparsity; rows switched on through bounds).")
-    leg_width: float = Field(0.049, gt=0, description="Leg panel width [m] (robogami_description).")
-    leg_thickness: float = Field(0.004, gt=0, description="Leg panel thickness [m].")
+    leg_width: float = Field(0.049, gt=0, le=0.5,
+        description="Leg panel width [m] (robogami_description).")
+    leg_thickness: float = Field(0.004, gt=0, le=0.1, description="Leg panel thickness [m].")
 
 
 class ClosedChain(_Model):
@@ -308,7 +357,8 @@ class ClosedChain(_Model):
     representation: Literal["closed_form"] = Field(
         "closed_form", description="How the closures enter the QP: 'closed_form' = satisfied by "
         "the mirror-property kinematics, no rows.")
-    tolerance_m: float = Field(1e-6, gt=0, description="Residual above which a step is 'failed'.")
+    tolerance_m: float = Field(1e-6, gt=0, le=1e-2,
+        description="Residual above which a step is 'failed'.")
 
 
 class Constraints(_Model):
@@ -359,18 +409,128 @@ def joint_limit_arrays(config: "ControllerConfig"):
 
 
 # ----------------------------------------------------------------------------- solver
+PLUGIN_DEFAULTS: dict[str, dict] = {
+    "daqp": {},
+    "qpoases": {"printLevel": "none", "enableRegularisation": True},
+    "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "polish": False,
+                      "max_iter": 4000}, "warm_start_primal": True, "warm_start_dual": True},
+    "proxqp": {"proxqp": {"eps_abs": 1e-8, "max_iter": 1000}, "warm_start_primal": True,
+               "warm_start_dual": True},
+}
+"""Options srlplan passes to each CasADi conic plugin (a plan's options are merged over them)."""
+
+_TOL = ("tolerance", float, 0.0, 1.0)
+_ITER = ("iteration count", int, 1, 1_000_000)
+_FLAG = ("flag", bool, None, None)
+_POS = ("positive number", float, 1e-12, 1e6)
+SOLVER_SUB_OPTIONS: dict[str, dict[str, tuple]] = {
+    "osqp": {"eps_abs": _TOL, "eps_rel": _TOL, "eps_prim_inf": _TOL, "eps_dual_inf": _TOL,
+             "max_iter": _ITER, "polish": _FLAG, "verbose": _FLAG,
+             "scaling": ("count", int, 0, 100),
+             "rho": _POS, "sigma": _POS, "alpha": ("relaxation in (0, 2)", float, 1e-3, 1.999),
+             "adaptive_rho": _FLAG, "check_termination": ("count", int, 0, 100_000),
+             "scaled_termination": _FLAG, "polish_refine_iter": ("count", int, 0, 100)},
+    "proxqp": {"eps_abs": _TOL, "eps_rel": _TOL, "max_iter": _ITER, "verbose": _FLAG},
+    "daqp": {"primal_tol": _TOL, "dual_tol": _TOL, "zero_tol": _TOL, "pivot_tol": _TOL,
+             "progress_tol": _TOL, "iter_limit": _ITER, "cycle_tol": ("count", int, 0, 1000)},
+}
+"""The settings of the plugins' own option dictionaries a plan may set: (what, type, min,
+max). Others are refused rather than passed on, since CasADi reports them only when the QP
+is built (or the solver rejects them on its first tick)."""
+
+QPOASES_STRINGS = {"printLevel": ("none", "low", "medium", "high", "tabular", "debug_iter"),
+                   "hessian_type": ("unknown", "posdef", "semidef", "indef", "zero",
+                                    "identity"),
+                   "initialStatusBounds": ("lower", "upper", "inactive")}
+NOT_FROM_A_PLAN = {"linsol_plugin", "sparse", "schur", "max_schur", "error_on_fail"}
+"""Options srlplan sets itself or does not support (dense QPs, failures reported as holds)."""
+
+
+def _check_value(name: str, value: Any, spec: tuple) -> None:
+    what, kind, lo, hi = spec
+    ok = isinstance(value, bool) if kind is bool else (
+        isinstance(value, (int, float)) and not isinstance(value, bool)
+        and (kind is float or float(value).is_integer()) and math.isfinite(value))
+    if not ok or (lo is not None and not lo <= value <= hi):
+        bounds = "" if lo is None else f" between {lo:g} and {hi:g}"
+        raise ValueError(f"solver option {name} must be a {what}{bounds}, got {value!r}"[:300])
+
+
+def check_solver_options(plugin: str, options: dict) -> None:
+    """Refuse options the plugin does not know or values it would reject (ValueError, one
+    line). Top level: the plugin's own options (casadi.conic_options) with their types;
+    nested dictionaries: :data:`SOLVER_SUB_OPTIONS`."""
+    import casadi as ca  # the schema needs casadi only for a plan that sets solver options
+
+    known = {name: ca.conic_option_type(plugin, name) for name in ca.conic_options(plugin)}
+    if len(options) > 64:
+        raise ValueError("solver.options has more than 64 entries")
+    for name, value in options.items():
+        if name in NOT_FROM_A_PLAN or name not in known:
+            allowed = sorted(set(known) - NOT_FROM_A_PLAN)
+            raise ValueError(f"unknown or unsupported option {str(name)[:40]!r} for the "
+                             f"{plugin} plugin; expected one of {', '.join(allowed)}"[:400])
+        kind = known[name]
+        if kind == "OT_DICT":
+            subs = SOLVER_SUB_OPTIONS.get(plugin, {})
+            if not isinstance(value, dict):
+                raise ValueError(f"solver option {name} must be a mapping")
+            for key, sub in value.items():
+                if key not in subs:
+                    raise ValueError(f"unknown option {str(key)[:40]!r} in solver.options."
+                                     f"{name}; expected one of {', '.join(sorted(subs))}")
+                _check_value(f"{name}.{key}", sub, subs[key])
+        elif kind == "OT_BOOL":
+            _check_value(name, value, _FLAG)
+        elif kind == "OT_INT":
+            _check_value(name, value, ("count", int, 0, 1_000_000))
+        elif kind == "OT_DOUBLE":
+            _check_value(name, value, ("number", float, -1e12, 1e12))
+        elif kind == "OT_STRING" and name in QPOASES_STRINGS:
+            if value not in QPOASES_STRINGS[name]:
+                raise ValueError(f"solver option {name} must be one of "
+                                 f"{', '.join(QPOASES_STRINGS[name])}, got {str(value)[:40]!r}")
+        else:
+            raise ValueError(f"solver option {name} cannot be set from a plan")
+
+
+def solver_options(solver: "SolverConfig") -> dict:
+    """The options the QP passes to casadi.conic: srlplan's defaults with the plan's merged
+    over them (one level deep), failures reported, not raised."""
+    opts = dict(PLUGIN_DEFAULTS.get(solver.plugin, {}))
+    for key, val in solver.options.items():
+        if isinstance(val, dict) and isinstance(opts.get(key), dict):
+            opts[key] = {**opts[key], **val}
+        else:
+            opts[key] = val
+    opts["error_on_fail"] = False
+    return opts
+
+
 class SolverConfig(_Model):
     """CasADi conic plugin, its options, and the control period."""
 
     plugin: Literal["daqp", "qpoases", "osqp", "proxqp"] = Field(
         DEFAULT_PLUGIN, description="CasADi conic plugin.")
-    options: dict[str, Any] = Field(default_factory=dict, description="Plugin options, passed "
-                                    "through to casadi.conic (merged over srlplan's defaults).")
-    dt: float = Field(0.005, gt=0, le=0.1, description="Control period [s] (mc_rtc: 5 ms).")
+    options: dict[str, Any] = Field(default_factory=dict, description="Plugin options, "
+                                    "checked against the plugin's known options "
+                                    "(docs/control.md), passed through to casadi.conic "
+                                    "(merged over srlplan's defaults).")
+    dt: float = Field(0.005, ge=MIN_DT, le=MAX_DT, description="Control period [s] (mc_rtc: 5 "
+                      "ms). At most the joint-state rate (200 Hz: a faster tick sees no new "
+                      "state) and at least 50 Hz (the board's 25 ms watchdog holds the arm "
+                      "when commands come slower); docs/protocol.md \"Rates and timeouts\".")
     jit: bool = Field(True, description="Generate and compile C for the QP data function "
                       "(needs a C compiler; cached in $SRLPLAN_CACHE_DIR/qp).")
-    feasibility_tolerance: float = Field(1e-6, gt=0, description="Largest constraint violation "
+    feasibility_tolerance: float = Field(1e-6, gt=0, le=1e-2,
+        description="Largest constraint violation "
                                          "of an accepted solution.")
+
+    @model_validator(mode="after")
+    def _options(self):
+        if self.options:
+            check_solver_options(self.plugin, self.options)
+        return self
 
     @property
     def rate_hz(self) -> float:
@@ -425,6 +585,26 @@ class ControllerConfig(_Model):
         hl = self.constraints.hinge_limits
         if hl.min_deg is not None and hl.max_deg is not None and hl.min_deg >= hl.max_deg:
             raise ValueError("constraints.hinge_limits: min_deg must be below max_deg")
+        dt = self.solver.dt
+        t = self.tasks
+        for name, k in (("posture.stiffness", t.posture.stiffness),
+                        ("end_effector.position_stiffness", t.end_effector.position_stiffness),
+                        ("end_effector.orientation_stiffness",
+                         t.end_effector.orientation_stiffness),
+                        ("trajectory.stiffness", t.trajectory.stiffness),
+                        ("keep_orientation.stiffness", t.keep_orientation.stiffness),
+                        ("joint.stiffness", t.joint.stiffness)):
+            if k * dt > 1.0:
+                raise ValueError(f"tasks.{name} = {k:g} /s with solver.dt = {dt:g} s overshoots "
+                                 f"in one tick; expected at most 1 / dt = {1 / dt:g} /s")
+        try:
+            lo, hi, _, _ = joint_limit_arrays(self)
+        except SrlplanInputError:  # an unknown module kind: reported where the arm is resolved
+            return self
+        if np.any(lo >= hi):
+            raise ValueError(f"constraints.joint_limits.margin_deg = "
+                             f"{self.constraints.joint_limits.margin_deg:g} leaves no motor range "
+                             "(the module's range less twice the margin)")
         return self
 
 

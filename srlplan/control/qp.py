@@ -37,23 +37,18 @@ import numpy as np
 from srlplan.backends.base import InterfaceCommand, JointCommand, JointState
 from srlplan.control.codegen import compiled
 from srlplan.control.collision import SelfCollisionModel
-from srlplan.control.config import ControllerConfig, body_names, joint_limit_arrays
+from srlplan.control.config import (
+    ControllerConfig,
+    body_names,
+    joint_limit_arrays,
+    solver_options,
+)
 from srlplan.control.limits import LIMIT_UNITS, SelfCollisionLimit
 from srlplan.control.tasks import TASK_UNITS
 from srlplan.control.units import Context, Limit, Params, Task, Tick
 from srlplan.modules.arm import ArmModel
 from srlplan.modules.kinematics import arm_transforms
 from srlplan.modules.types import ModuleSpec
-
-#: Options srlplan passes to each CasADi conic plugin (user options are merged over them).
-PLUGIN_DEFAULTS: dict[str, dict] = {
-    "daqp": {},
-    "qpoases": {"printLevel": "none", "enableRegularisation": True},
-    "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "polish": False,
-                      "max_iter": 4000}, "warm_start_primal": True, "warm_start_dual": True},
-    "proxqp": {"proxqp": {"eps_abs": 1e-8, "max_iter": 1000}, "warm_start_primal": True,
-               "warm_start_dual": True},
-}
 
 COMMAND_KINDS = ("hold", "ee_pose", "ee_velocity", "joint_position", "joint_velocity")
 
@@ -162,13 +157,7 @@ class _Problem:
         self.data = data
 
         # --- solver inside the graph --------------------------------------------------------
-        opts = dict(PLUGIN_DEFAULTS.get(sol.plugin, {}))
-        for key, val in sol.options.items():
-            if isinstance(val, dict) and isinstance(opts.get(key), dict):
-                opts[key] = {**opts[key], **val}
-            else:
-                opts[key] = val
-        opts.setdefault("error_on_fail", False)
+        opts = solver_options(sol)
         a_sparsity = a_ineq.sparsity() if n_rows else ca.Sparsity(0, n3)
         self.solver = ca.conic("qp", sol.plugin, {"h": hessian.sparsity(), "a": a_sparsity},
                                opts)
