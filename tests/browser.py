@@ -110,7 +110,8 @@ class Browser:
             seen = len(self.events)
             self.events += self._read(deadline)
 
-    def open(self, path: Path, ready_timeout: float = 60.0) -> "Page":
+    def open(self, path: Path, ready_timeout: float = 60.0,
+             ready: str = "document.getElementById('status').dataset.ready === '1'") -> "Page":
         target = self.send("Target.createTarget", {"url": "about:blank"})["targetId"]
         session = self.send("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
         for domain in ("Page", "Runtime", "Log", "Network"):
@@ -121,7 +122,7 @@ class Browser:
         page = Page(self, session)
         self.send("Page.navigate", {"url": Path(path).resolve().as_uri()}, session=session)
         self.wait_event("Page.loadEventFired", session, timeout=ready_timeout)
-        page.wait_for("document.getElementById('status').dataset.ready === '1'", ready_timeout)
+        page.wait_for(ready, ready_timeout)
         return page
 
     def close(self) -> None:
@@ -213,3 +214,13 @@ def pixels_near(img, hex_colour: str, tol: int = 40) -> int:
 
     rgb = np.array([int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)])
     return int((np.abs(img - rgb).sum(axis=2) < tol).sum())
+
+
+def keep_screenshot(png: bytes, tmp_path: Path, name: str) -> Path:
+    path = tmp_path / name
+    path.write_bytes(png)
+    keep = os.environ.get("SRLPLAN_SCREENSHOTS")
+    if keep:
+        Path(keep).mkdir(parents=True, exist_ok=True)
+        shutil.copy(path, Path(keep) / name)
+    return path

@@ -8,8 +8,6 @@ Set ``SRLPLAN_SCREENSHOTS=DIR`` to keep the screenshots for a look.
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -17,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from browser import Browser, pixels_near, png_stats
+from browser import Browser, keep_screenshot as _keep, pixels_near, png_stats
 from srlplan.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,16 +26,6 @@ MODULE_BLUE = "#3d5a80"
 def browser():
     with Browser() as b:
         yield b
-
-
-def _keep(png: bytes, tmp_path: Path, name: str) -> Path:
-    path = tmp_path / name
-    path.write_bytes(png)
-    keep = os.environ.get("SRLPLAN_SCREENSHOTS")
-    if keep:
-        Path(keep).mkdir(parents=True, exist_ok=True)
-        shutil.copy(path, Path(keep) / name)
-    return path
 
 
 def _scene(page_path: Path) -> dict:

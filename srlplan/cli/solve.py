@@ -179,6 +179,17 @@ def _print_solution(sol, explain: bool, console) -> None:
                      f"point of the {tol:.1%} threshold (the answer could change with a "
                      "centimetre's change; docs/tasks.md)")
     console.print(Text(" ".join(notes), style="dim"))
+    title, parts = _verdict(sol)
+    console.print(Panel(_lines(parts), title=title, expand=False))
+    if explain:
+        _explain(sol, console)
+
+
+def _verdict(sol) -> tuple[str, list[tuple[str, str | None]]]:
+    """The plan and why (or why not and what to change), as (text, style) lines."""
+    from srlplan.planner.regions import BORDERLINE_BAND
+
+    tol = sol.task.spec.constraints.coverage_tolerance
     c = sol.chosen
     if c is None:
         parts = [("No feasible configuration.", "bold red")]
@@ -186,34 +197,31 @@ def _print_solution(sol, explain: bool, console) -> None:
         if sol.suggestions:
             parts.append(("Suggestions:", "bold"))
             parts += [(f"  - {s}", None) for s in sol.suggestions]
-        console.print(Panel(_lines(parts), title="result", expand=False))
-    else:
-        parts = [
-            (f"Wear the arm on the {c.placement} with n = {c.n} modules "
-             f"({', '.join(c.modules)}), {c.choice.autonomy} control.", "bold green"),
-            ("  - feasible: T in A " + _pct(c.coverage_T_in_A)
-             + ("" if c.coverage_TC_in_C is None else f", T_C in C {_pct(c.coverage_TC_in_C)}")
-             + ("" if c.coverage_TNC_in_R is None else f", T_NC in R {_pct(c.coverage_TNC_in_R)}")
-             + f"; payload {c.payload_required_kg:.2f} kg of {c.payload_allowed_kg:.2f} kg "
-             f"allowed (capacity {c.payload_capacity_kg:.2f} kg / safety factor "
-             f"{c.safety_factor:g})", None),
-            (f"  - autonomy rule: {c.choice.rule}", None),
-            (f"    ({c.choice.reason})", None),
-            (f"  - ranked first of {sum(x.feasible for x in sol.candidates)} feasible: "
-             + _why_first(sol), None),
-        ]
-        if c.borderline:
-            parts.append((f"  - borderline: {', '.join(c.borderline)} within "
-                          f"{100 * BORDERLINE_BAND:.0f} percentage point of the {tol:.1%} "
-                          "threshold; check the task's dimensions", "yellow"))
-        fewer = [x for x in sol.candidates if not x.feasible and x.n < c.n]
-        if fewer:
-            best = fewer[0]
-            parts.append(("  - fewer modules do not suffice: best is "
-                          f"{best.label()}: " + "; ".join(best.failures), None))
-        console.print(Panel(_lines(parts), title="plan", expand=False))
-    if explain:
-        _explain(sol, console)
+        return "result", parts
+    parts = [
+        (f"Wear the arm on the {c.placement} with n = {c.n} modules "
+         f"({', '.join(c.modules)}), {c.choice.autonomy} control.", "bold green"),
+        ("  - feasible: T in A " + _pct(c.coverage_T_in_A)
+         + ("" if c.coverage_TC_in_C is None else f", T_C in C {_pct(c.coverage_TC_in_C)}")
+         + ("" if c.coverage_TNC_in_R is None else f", T_NC in R {_pct(c.coverage_TNC_in_R)}")
+         + f"; payload {c.payload_required_kg:.2f} kg of {c.payload_allowed_kg:.2f} kg "
+         f"allowed (capacity {c.payload_capacity_kg:.2f} kg / safety factor "
+         f"{c.safety_factor:g})", None),
+        (f"  - autonomy rule: {c.choice.rule}", None),
+        (f"    ({c.choice.reason})", None),
+        (f"  - ranked first of {sum(x.feasible for x in sol.candidates)} feasible: "
+         + _why_first(sol), None),
+    ]
+    if c.borderline:
+        parts.append((f"  - borderline: {', '.join(c.borderline)} within "
+                      f"{100 * BORDERLINE_BAND:.0f} percentage point of the {tol:.1%} "
+                      "threshold; check the task's dimensions", "yellow"))
+    fewer = [x for x in sol.candidates if not x.feasible and x.n < c.n]
+    if fewer:
+        best = fewer[0]
+        parts.append(("  - fewer modules do not suffice: best is "
+                      f"{best.label()}: " + "; ".join(best.failures), None))
+    return "plan", parts
 
 
 def _why_first(sol) -> str:
@@ -370,6 +378,10 @@ def solve_command(
     explain: bool = typer.Option(False, "--explain", help="Per-region coverage, every failure, "
                                                           "ranking and payload details."),
     day: bool = typer.Option(False, "--day", help="Treat PATH as a day file."),
+    report: Optional[Path] = typer.Option(None, "--report",
+                                          help="Also write a self-contained HTML report (plan, "
+                                               "reasons, candidates, coverage, Fig. 2B/2C of the "
+                                               "placement, 3-D view)."),
 ) -> None:
     """Choose placement, module stack and level of autonomy for a task (paper Eq. 4)."""
     from srlplan.errors import SrlplanInputError
@@ -380,8 +392,13 @@ def solve_command(
         raise SrlplanInputError("<cli>", "--out", f"{out} is a directory; expected a file path")
     from srlplan.cli.files import expect_kind
 
+    if report is not None and (report.is_dir() or report.suffix.lower() not in (".html", ".htm")):
+        raise SrlplanInputError("<cli>", "--report", f"{report}: expected an .html file path")
     data, root = read_yaml(path)
     expect_kind(path, data, ("day",) if day else ("task", "day"), "solve")
+    if report is not None and (day or is_day_file(data)):
+        raise SrlplanInputError("<cli>", "--report", "a report is made for one task; solve each "
+                                "task of the day with --report")
     if day or is_day_file(data):
         _solve_day(path, as_json, out, (data, root))
         return
@@ -393,6 +410,8 @@ def solve_command(
         from srlplan.planner.plan import build_plan, write_plan
 
         _write(out, lambda: write_plan(build_plan(sol), out))
+    if report is not None:
+        _write_report(sol, path, report)
     if as_json:
         typer.echo(json.dumps(sol.to_json()))
     else:
@@ -402,8 +421,41 @@ def solve_command(
         _print_solution(sol, explain, console)
         if out is not None and sol.chosen is not None:
             console.print(Text(printable(f"plan written to {out}")))
+    if report is not None:
+        typer.echo(f"report written to {report}", err=as_json)
     if sol.chosen is None:
         raise typer.Exit(1)
+
+
+def _write_report(sol, path: Path, report: Path) -> None:
+    """The HTML report of one solved task (srlplan.view.report): with the Fig. 2B/2C plots of
+    the chosen placement (or the best candidate's) over n = 1..10 and the plan's 3-D page."""
+    import tempfile
+
+    from srlplan.io import atomic_write_text
+    from srlplan.view.report import solve_report
+    from srlplan.workspace import analyze
+    from srlplan.workspace.plots import write_plots
+
+    show = sol.chosen or (sol.candidates[0] if sol.candidates else None)
+    figures, view = {}, None
+    if show is not None:
+        result = analyze(sol.task.body, [show.placement], range(1, 11), "volumetric")
+        with tempfile.TemporaryDirectory() as tmp:
+            figures = {p.stem: p.read_bytes() for p in write_plots(result, tmp)}
+    if sol.chosen is not None:
+        from srlplan.planner.plan import build_plan
+        from srlplan.view.page import render_page
+        from srlplan.view.scene import plan_scene
+        from srlplan.workspace import workspace_set
+
+        plan = build_plan(sol)
+        ws = workspace_set(sol.task.body, plan.chosen.placement, tuple(plan.chosen.modules),
+                           "volumetric")
+        view = render_page(plan_scene(plan, sol.task.body, ws, path.parent))
+    reasons = [text.strip().lstrip("- ").strip() for text, _ in _verdict(sol)[1][1:]]
+    _write(report, lambda: atomic_write_text(report, solve_report(sol, reasons, figures, view,
+                                                                  str(path))))
 
 
 def _solve_day(path: Path, as_json: bool, out: Optional[Path], parsed) -> None:
