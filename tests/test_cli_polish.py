@@ -141,8 +141,8 @@ def test_emulate_takes_the_arm_from_the_plan_and_prints_the_run_command(plans, t
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines()[0].startswith("/dev/pts/")
     assert "emulating 2 modules (strong, strong), 6 motors" in proc.stderr
-    assert (f"run the plan on it: srlplan run {plan} --hardware robogami-serial --port {link}"
-            in proc.stderr)
+    assert (f"run the plan on it: srlplan run {plan} --hardware robogami-serial --port {link} "
+            "--observer board-imu" in proc.stderr)
     both = subprocess.run([sys.executable, "-m", "srlplan", "emulate", "--plan", str(plan),
                            "--modules", "3", "--duration", "0"],
                           capture_output=True, text=True, timeout=120)
