@@ -62,8 +62,10 @@ def _mesh(path: Path, subdivisions: int) -> int:
     return len(ball.faces)
 
 
-def run(path: Path) -> tuple[float, float, int, str]:
-    """(wall s, max RSS MiB, exit code, first line of stderr) of `srlplan solve --json`."""
+def run(path: Path) -> tuple[float, float, float, int, str]:
+    """(wall s, CPU s, max RSS MiB, exit code, first line of stderr) of
+    `srlplan solve --json` (CPU = user + system time of the child: steadier than the wall
+    time on a shared machine)."""
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-m", "srlplan", "solve", str(path), "--json"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -71,7 +73,8 @@ def run(path: Path) -> tuple[float, float, int, str]:
     wall = time.perf_counter() - t0
     err = proc.stderr.read().decode(errors="replace").strip().splitlines()
     proc.stderr.close()
-    return wall, usage.ru_maxrss / 1024, os.waitstatus_to_exitcode(status), (err[0] if err else "")
+    return (wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024,
+            os.waitstatus_to_exitcode(status), err[0] if err else "")
 
 
 def main() -> None:
@@ -96,10 +99,27 @@ def main() -> None:
     for sub, label in ((5, "mesh-20k"), (6, "mesh-80k")):
         faces = _mesh(tmp / f"{label}.yaml", sub)
         cases.append((label, tmp / f"{label}.yaml", f"{faces:,} faces"))
-    print(f"{'case':<13} {'input':>14} {'wall s':>7} {'max RSS MiB':>12} {'exit':>5}  message")
+    print(f"{'case':<13} {'input':>14} {'wall s':>7} {'CPU s':>6} {'max RSS MiB':>12} "
+          f"{'exit':>5}  message")
     for label, path, size in cases:
-        wall, rss, rc, err = run(path)
-        print(f"{label:<13} {size:>14} {wall:7.2f} {rss:12.0f} {rc:5d}  {err[:90]}")
+        wall, cpu, rss, rc, err = run(path)
+        print(f"{label:<13} {size:>14} {wall:7.2f} {cpu:6.2f} {rss:12.0f} {rc:5d}  {err[:70]}")
+    # the same checks in-process, without the interpreter's start and imports
+    import srlplan.io as sio
+    from srlplan.errors import SrlplanInputError
+
+    for label, name in (("alias-bomb", "bomb.yaml"), ("points-1.2M", "points_1200k.yaml")):
+        t0 = time.perf_counter()
+        try:
+            sio.read_yaml(tmp / name)
+        except SrlplanInputError:
+            pass
+        print(f"{label}: rejected by srlplan.io.read_yaml in "
+              f"{1e3 * (time.perf_counter() - t0):.1f} ms")
+    empty = tmp / "empty.yaml"
+    empty.write_text("srlplan: 1\n")
+    wall, cpu, rss, rc, _ = run(empty)
+    print(f"interpreter start + imports + an immediate exit 2: {wall:.2f} s wall, {cpu:.2f} CPU s")
 
 
 if __name__ == "__main__":

@@ -110,7 +110,7 @@ def _cup(payload, **constraints):
 
 def test_the_margin_refuses_what_the_model_alone_would_plan(tmp_path, capsys):
     # 1.1 kg at the cup on two strong modules: model 1.12 kg, measured 1.0 kg (Tab. S1)
-    rc, d = _solve(tmp_path, capsys, _cup(1.1))
+    rc, d = _solve(tmp_path, capsys, _cup(1.1, inventory={"strong": 2}))
     assert rc == 1 and d["chosen"] is None
     ss = [c for c in d["candidates"] if c["modules"] == ["strong", "strong"]][0]
     assert ss["payload_capacity_kg"] == pytest.approx(1.1228, abs=1e-3)
@@ -118,7 +118,8 @@ def test_the_margin_refuses_what_the_model_alone_would_plan(tmp_path, capsys):
     assert any("reach is fine: chest n=2 [strong, strong]" in s and "short by 0.20 kg" in s
                for s in d["suggestions"])
     # the factor is the user's: at 1.0 the model's own figure is planned
-    rc, d = _solve(tmp_path, capsys, _cup(1.1, payload_safety_factor=1.0))
+    rc, d = _solve(tmp_path, capsys, _cup(1.1, inventory={"strong": 2},
+                                          payload_safety_factor=1.0))
     assert rc == 0 and d["chosen"]["modules"] == ["strong", "strong"]
     main(["solve", str(tmp_path / "task.yaml"), "--explain"])
     out = " ".join(capsys.readouterr().out.split())
