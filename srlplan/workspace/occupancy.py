@@ -25,11 +25,15 @@ class Occupancy:
         origin: (3,) lower corner of voxel (0, 0, 0) [m].
         pitch: voxel edge [m].
         grid: boolean occupancy, shape (nx, ny, nz).
+        sdf: optional signed distance to the set at the voxel centres (float32, metres,
+            > 0 outside; R's levels carry it, srlplan.workspace.robot); ``grid`` is
+            ``sdf <= 0`` where it is given.
     """
 
     origin: np.ndarray
     pitch: float
     grid: np.ndarray
+    sdf: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -79,25 +83,52 @@ class Occupancy:
         return (nz.min(0) * self.pitch + self.origin,
                 (nz.max(0) + 1) * self.pitch + self.origin)
 
+    def distance(self, pts: np.ndarray) -> np.ndarray:
+        """Signed distance [m] (> 0 outside) at points (N, 3), trilinear in :attr:`sdf`
+        (needs it); points outside the grid box read the value of its nearest face."""
+        if self.sdf is None:
+            raise ValueError("this voxel set carries no signed distance")
+        f = ((np.asarray(pts, dtype=float).reshape(-1, 3) - self.origin) / self.pitch)
+        shape = np.asarray(self.grid.shape)
+        g = np.clip(f - 0.5, 0.0, shape - 1.0 - 1e-6)
+        i = np.minimum(g.astype(np.intp), shape - 2)
+        t = g - i
+        flat = self.sdf.reshape(-1).astype(float)
+        s1, s2 = int(shape[1] * shape[2]), int(shape[2])
+        base = i[:, 0] * s1 + i[:, 1] * s2 + i[:, 2]
+        acc = np.zeros(len(f))
+        for dx, wx in ((0, 1 - t[:, 0]), (1, t[:, 0])):
+            for dy, wy in ((0, 1 - t[:, 1]), (1, t[:, 1])):
+                for dz, wz in ((0, 1 - t[:, 2]), (1, t[:, 2])):
+                    acc += wx * wy * wz * flat[base + (dx * s1 + dy * s2 + dz)]
+        return acc
+
     def to_bytes(self) -> bytes:
         buf = io.BytesIO()
-        np.savez_compressed(buf, origin=self.origin, pitch=np.array(self.pitch),
-                            grid=np.packbits(self.grid, axis=None),
-                            shape=np.array(self.grid.shape))
+        np.savez_compressed(buf, **self.arrays())
         return buf.getvalue()
 
     @classmethod
     def from_npz(cls, data, prefix: str = "") -> Occupancy:
         shape = tuple(int(s) for s in data[prefix + "shape"])
         grid = np.unpackbits(data[prefix + "grid"], count=int(np.prod(shape))).astype(bool)
+        sdf = data.get(prefix + "sdf") if hasattr(data, "get") else (
+            data[prefix + "sdf"] if prefix + "sdf" in data.files else None)
+        if sdf is not None:
+            sdf = np.asarray(sdf, dtype=np.float32)
+            if sdf.shape != shape or not np.all(np.isfinite(sdf)):
+                raise ValueError("signed distance does not match the grid")
         return cls(np.asarray(data[prefix + "origin"], dtype=float),
-                   float(data[prefix + "pitch"]), grid.reshape(shape))
+                   float(data[prefix + "pitch"]), grid.reshape(shape), sdf)
 
     def arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
         """The arrays that :meth:`from_npz` reads back (for one npz holding many sets)."""
-        return {prefix + "origin": self.origin, prefix + "pitch": np.array(self.pitch),
-                prefix + "grid": np.packbits(self.grid, axis=None),
-                prefix + "shape": np.array(self.grid.shape)}
+        out = {prefix + "origin": self.origin, prefix + "pitch": np.array(self.pitch),
+               prefix + "grid": np.packbits(self.grid, axis=None),
+               prefix + "shape": np.array(self.grid.shape)}
+        if self.sdf is not None:
+            out[prefix + "sdf"] = self.sdf
+        return out
 
 
 def empty_grid(lo: np.ndarray, hi: np.ndarray, pitch: float, pad: int = 2) -> Occupancy:
