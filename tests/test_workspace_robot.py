@@ -15,6 +15,7 @@ from srlplan.workspace.robot import (
     module_reaches,
     robot_workspaces,
     single_module_workspace,
+    voxel_distance,
 )
 
 
@@ -41,7 +42,7 @@ def test_single_module_volume_converges_with_resolution():
 def test_composition_contains_direct_samples_of_the_stack():
     """Every tip position of randomly sampled 1-3-module stacks lies in R_n or in the
     voxel layer around it (the centre rule drops boundary voxels whose centre is out)."""
-    rs = robot_workspaces([STRONG] * 3, resolution=40, pose_samples=7)
+    rs = robot_workspaces([STRONG] * 3, resolution=32, pose_samples=7)
     rng = np.random.default_rng(0)
     th = rng.uniform(STRONG.theta_min, STRONG.theta_max, (20000, 3, 3))
     tips = arm_transforms(th, [STRONG] * 3)[:, :, :3, 3]
@@ -54,21 +55,44 @@ def test_composition_contains_direct_samples_of_the_stack():
     assert rs[1].volume < rs[2].volume
 
 
-def test_shell_push_equals_solid_push_so_no_interior_voids():
-    """The boundary-push + hole-filling shortcut is valid only if R has no interior
-    voids: compare with pushing every voxel of the inner set (coarse, exhaustive)."""
-    inner = single_module_workspace(STRONG, 24)
-    poses = module_poses(STRONG, 7)
-    via_shell = compose(inner, poses, 28, refine_layers=0)
-    lo, hi = via_shell.origin, via_shell.origin + via_shell.pitch * np.array(via_shell.shape)
-    solid = Occupancy(via_shell.origin.copy(), via_shell.pitch, np.zeros(via_shell.shape, bool))
-    pts = inner.points()
-    moved = np.einsum("kij,mj->kmi", poses[:, :3, :3], pts) + poses[:, None, :3, 3]
-    mark(solid, moved.reshape(-1, 3))
-    solid = Occupancy(solid.origin, solid.pitch, close_and_fill(solid.grid))
-    assert np.all((lo <= solid.bounds()[0]) & (solid.bounds()[1] <= hi))
-    diff = np.count_nonzero(via_shell.grid ^ solid.grid)
-    assert diff / solid.count < 0.01
+def test_a_cavity_the_filling_closes_is_reopened():
+    """The push-close-fill candidate closes every enclosed cavity; the interior test and the
+    minimisation must re-open a genuine one. Constructed case: the inner set is a spherical
+    shell about the top frame's origin whose inner radius exceeds the distance rho from a
+    point c to every top-centre position of the module. Then T(theta)^{-1} c is within rho
+    of the shell's centre for every theta, so c is in none of the moved shells: the union
+    (closed, the shell is thick) has an enclosed cavity around c."""
+    tops = module_poses(STRONG, 9)[:, :3, 3]
+    c = 0.5 * (tops.min(0) + tops.max(0))
+    rho = float(np.linalg.norm(tops - c, axis=1).max())
+    r_in, r_out = rho + 0.015, rho + 0.045
+    occ = empty_grid(np.full(3, -r_out), np.full(3, r_out), 0.003, pad=4)
+    idx = np.indices(occ.shape).reshape(3, -1).T
+    rad = np.linalg.norm((idx + 0.5) * occ.pitch + occ.origin, axis=1)
+    grid = ((rad > r_in) & (rad < r_out)).reshape(occ.shape)
+    shell = Occupancy(occ.origin, occ.pitch, grid, voxel_distance(grid, occ.pitch))
+    out = compose(shell, STRONG, 40)
+    assert not out.contains(c[None])[0]
+    assert close_and_fill(out.grid)[tuple(out.index(c[None])[0][0])]   # the fill closed it
+    # every point at mid-shell radius from a sampled pose's top frame is in the union
+    rng = np.random.default_rng(0)
+    t = rng.uniform(STRONG.theta_min, STRONG.theta_max, (300, 3))
+    T = module_transform((t[:, 0], t[:, 1], t[:, 2]), STRONG)
+    d = rng.normal(size=(300, 3))
+    d *= 0.5 * (r_in + r_out) / np.linalg.norm(d, axis=1, keepdims=True)
+    assert out.contains(np.einsum("kij,kj->ki", T[:, :3, :3], d) + T[:, :3, 3]).mean() > 0.97
+
+
+def test_straight_stack_reach_is_the_maximum_length_not_beyond():
+    """Drift check: along the base axis R_n's farthest voxel centre lies within one voxel
+    below n * max_length (the fully extended stack), never beyond it."""
+    rs = robot_workspaces([STRONG] * 4, resolution=32)
+    for n, R in enumerate(rs, 1):
+        pts = R.points()
+        axial = pts[np.linalg.norm(pts[:, :2], axis=1) < R.pitch]
+        top = axial[:, 2].max()
+        assert top <= n * STRONG.max_length + 1e-9, n
+        assert top >= n * STRONG.max_length - 1.5 * R.pitch, n
 
 
 def test_pose_grid_includes_the_motor_limits():
@@ -89,23 +113,17 @@ def test_occupancy_contains_points_roundtrip():
     assert np.array_equal(back.grid, occ.grid) and back.pitch == occ.pitch
 
 
-def test_pose_search_makes_short_stacks_independent_of_the_pose_grid():
-    """Between grid poses a union misses part of the envelope, and where the inner set is
-    thin (R_1, R_2) the closing rule does not recover it: without the pose search R_2 grows
-    by several per cent from a 5- to a 13-per-axis grid; with it the two agree."""
-    r1 = single_module_workspace(STRONG, 40)
-    coarse, fine = module_poses(STRONG, 5, 3), module_poses(STRONG, 13, 7)
-    plain = [compose(r1, p, 40).volume for p in (coarse, fine)]
-    searched = [compose(r1, p, 40, search=STRONG,
-                        exact=lambda q: module_reaches(STRONG, q)).volume for p in (coarse, fine)]
-    assert plain[1] / plain[0] > 1.03
-    assert abs(searched[1] / searched[0] - 1) < 0.01
-    assert searched[1] > plain[1]
+def test_short_stacks_do_not_depend_on_the_push_pose_grid():
+    """The push only locates the boundary; the signed distance is minimised over the motor
+    angles, so R_2 is the same (to 0.5 %) with a 5- or a 13-per-axis push grid."""
+    r1 = single_module_workspace(STRONG, 32)
+    v = [compose(r1, STRONG, 32, m).volume for m in (5, 13)]
+    assert abs(v[1] / v[0] - 1) < 0.005
 
 
 def test_levels_resumed_from_the_cache_equal_one_run():
-    """The pose search is chosen from the inner set itself (its reach, and whether it is
-    R_1), so a chain resumed from a cached level gives the same sets as one run."""
+    """A chain resumed from a cached level (its grid and signed distance) gives the same
+    sets as one run."""
     rs = robot_workspaces([STRONG] * 3, resolution=32, pose_samples=7)
     for j in (0, 1):
         resumed = robot_workspaces([STRONG] * (2 - j), resolution=32, pose_samples=7, start=rs[j])

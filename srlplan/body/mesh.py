@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from srlplan.body.collision import body_primitives
 from srlplan.body.schema import BodySpec
 
 
@@ -43,39 +44,16 @@ def _segment(a, b, radius: float, capsule: bool, sections: int = 32) -> trimesh.
 
 
 def body_parts(body: BodySpec) -> dict[str, trimesh.Trimesh]:
-    """The named watertight primitives of :func:`body_mesh` (before the union)."""
-    d = body.dimensions
-    x0 = d.coronal_plane_x_m
-    eye = body.eye_position()
-    r_head = 0.25 * (d.head_length_m + d.head_breadth_m)
-    head_c = np.array([eye[0] - 0.8 * r_head, 0.0, d.stature_m - r_head])  # vertex at the stature
-    r_arm = 0.5 * d.arm_diameter_m
-    r_thigh = 0.5 * d.thigh_thickness_m
-    y_leg = 0.5 * d.hip_breadth_m - r_thigh
-    z_sh = d.acromion_height_m - r_arm
-    parts = {
-        "head": trimesh.creation.icosphere(subdivisions=3, radius=r_head).apply_translation(head_c),
-        "neck": _segment((x0, 0, z_sh), head_c, 0.45 * r_head, capsule=False),
-        "torso": _box((x0 - d.chest_depth_m / 2, -d.torso_width_m / 2, d.hip_height_m),
-                      (x0 + d.chest_depth_m / 2, d.torso_width_m / 2, z_sh)),
-        "pelvis": _box((x0 - 0.45 * d.chest_depth_m, -d.hip_breadth_m / 2, d.hip_height_m - r_thigh),
-                       (x0 + 0.45 * d.chest_depth_m, d.hip_breadth_m / 2, d.hip_height_m + 0.1)),
-        "shoulders": _segment((x0, -d.biacromial_breadth_m / 2, z_sh),
-                              (x0, d.biacromial_breadth_m / 2, z_sh), r_arm, capsule=True),
-    }
-    foot_len = 0.152 * d.stature_m
-    for side, s in (("left", 1.0), ("right", -1.0)):
-        sh = body.shoulder_position(side)
-        top = np.array([sh[0], sh[1], z_sh])
-        hand = sh - np.array([0.0, 0.0, d.shoulder_elbow_length_m + d.elbow_grip_length_m])
-        parts[f"{side}_arm"] = _segment(top, hand, r_arm, capsule=True)
-        parts[f"{side}_thigh"] = _segment((x0, s * y_leg, d.knee_height_m),
-                                          (x0, s * y_leg, d.hip_height_m), r_thigh, capsule=False)
-        parts[f"{side}_shank"] = _segment((x0, s * y_leg, 0.06),
-                                          (x0, s * y_leg, d.knee_height_m + 0.02), 0.75 * r_thigh,
-                                          capsule=False)
-        parts[f"{side}_foot"] = _box((0.0, s * y_leg - r_thigh, 0.0),
-                                     (foot_len, s * y_leg + r_thigh, 0.08))
+    """The named watertight primitives of :func:`body_mesh` (before the union), built from
+    :func:`srlplan.body.collision.body_primitives` (the collision model shares them)."""
+    parts = {}
+    for p in body_primitives(body):
+        if p.kind == "sphere":
+            parts[p.name] = trimesh.creation.icosphere(subdivisions=3, radius=p.r).apply_translation(p.a)
+        elif p.kind == "box":
+            parts[p.name] = _box(p.a, p.b)
+        else:
+            parts[p.name] = _segment(p.a, p.b, p.r, capsule=p.kind == "capsule")
     return parts
 
 

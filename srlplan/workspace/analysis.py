@@ -28,6 +28,7 @@ from srlplan.workspace.sets import METHODS, VOLUME_NAMES, WorkspaceSet, placemen
 from srlplan.workspace.volumetric import (
     VolumetricParams,
     human_set,
+    prepare_wearer,
     robot_chain,
     robot_set,
     volumetric_workspace_set,
@@ -78,7 +79,8 @@ def _blas_single_threaded() -> Iterator[None]:
 def _row(ws) -> dict:
     rat = ws.ratios
     return {"placement": ws.placement, "n": ws.n,
-            "volumes": {k: float(ws.volumes[k]) for k in VOLUME_NAMES},
+            "volumes": {k: float(ws.volumes[k]) for k in VOLUME_NAMES + ("R_free",)
+                        if k in ws.volumes},
             **{k: float(rat[k]) for k in ("r_e", "r_ev", "r_c", "w_C", "w_EV", "w_ENV")},
             "rel_error": float(ws.rel_error)}
 
@@ -144,7 +146,9 @@ def analyze(body, placements: Sequence[str], ns: Sequence[int], method: str = "v
         def rest():
             chain = robot_chain(specs, coarse.robot_resolution, coarse.pose_samples, tick)
             for p in (params, coarse):
-                human_set(body, p.human_pitch, p.human_samples)
+                human_set(body, p.human_pitch, p.human_samples, params.body_aware)
+            if params.body_aware:
+                prepare_wearer(specs)
             return chain
 
         with _blas_single_threaded(), ThreadPoolExecutor(max_workers=2) as pool:
@@ -157,7 +161,7 @@ def analyze(body, placements: Sequence[str], ns: Sequence[int], method: str = "v
             def row(job: tuple[str, int]) -> dict:  # rows are independent, each cached apart
                 p, n = job
                 return _row(volumetric_workspace_set(body, p, specs[:n], (kind,) * n, params,
-                                                     levels))
+                                                     levels, chain_specs=specs))
 
             for r in pool.map(row, [(p, n) for p in placements for n in ns]):  # in order
                 result.rows.append(r)

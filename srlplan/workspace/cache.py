@@ -23,7 +23,7 @@ import numpy as np
 
 from srlplan.cache import cache_root, notice, read_entry, write_entry
 
-CODE_VERSION = "workspace-9"
+CODE_VERSION = "workspace-10"
 ENTRY_KIND = "workspace"
 
 

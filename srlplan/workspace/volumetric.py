@@ -13,6 +13,7 @@ Every voxel set and every volume triple is cached on disk (srlplan.workspace.cac
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -20,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from srlplan.body import in_visual_field
 from srlplan.modules.types import ModuleSpec
-from srlplan.workspace import cache
+from srlplan.workspace import cache, wearer
 from srlplan.workspace.human import human_workspace
 from srlplan.workspace.occupancy import Occupancy
 from srlplan.workspace.robot import robot_workspaces
@@ -40,15 +41,17 @@ class VolumetricParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     robot_resolution: int = Field(64, ge=8, description="Voxels along the longest box axis of each R_n.")
-    pose_samples: int = Field(13, ge=2, description="Motor-angle grid per axis on the faces of the motor box (interior: (m+1)//2).")
+    pose_samples: int = Field(9, ge=2, description="Motor-angle grid per axis on the faces of the motor box (interior: (m+1)//2) of the push that locates each R_n's boundary.")
     human_pitch: float = Field(0.01, gt=0, description="Voxel edge of H [m].")
     human_samples: int = Field(40, ge=4, description="Joint-grid points per shoulder axis and along the elbow.")
+    body_aware: bool = Field(True, description="Exclude the wearer's body from R and H (srlplan.workspace.wearer); False: the paper's body-blind sets.")
 
     def coarse(self) -> VolumetricParams:
         return VolumetricParams(robot_resolution=max(self.robot_resolution // 2, 8),
                                 pose_samples=self.pose_samples,
                                 human_pitch=2 * self.human_pitch,
-                                human_samples=max(self.human_samples * 3 // 4, 4))
+                                human_samples=max(self.human_samples * 3 // 4, 4),
+                                body_aware=self.body_aware)
 
 
 def robot_chain(specs: Sequence[ModuleSpec], resolution: int, pose_samples: int,
@@ -88,26 +91,44 @@ def robot_chain(specs: Sequence[ModuleSpec], resolution: int, pose_samples: int,
     return levels  # type: ignore[return-value]
 
 
-def human_set(body, pitch: float, samples: int) -> Occupancy:
-    """H for ``body`` (cached by the body spec and the resolution)."""
+def human_set(body, pitch: float, samples: int, body_aware: bool = False) -> Occupancy:
+    """H for ``body`` (cached by the body spec and the resolution); ``body_aware``: without
+    the hand positions inside the trunk (srlplan.workspace.wearer.human_without_trunk)."""
     key = cache.content_key("H", {"body": body.model_dump(mode="json"), "pitch": pitch,
-                                  "samples": samples})
+                                  "samples": samples, "body_aware": body_aware})
     data = cache.load(key)
     if data is not None:
         return Occupancy.from_npz(data)
-    occ = human_workspace(body, pitch, samples, samples)
+    occ = (wearer.human_without_trunk(body, human_set(body, pitch, samples)) if body_aware
+           else human_workspace(body, pitch, samples, samples))
     cache.store(key, occ.arrays())
     return occ
 
 
 def classify_volumes(body, H: Occupancy, R: Occupancy, T_WB: np.ndarray) -> dict[str, float]:
-    """Volumes of Eq. 2 from the voxel sets: R's voxel centres mapped into W and
-    classified by H and V (Eq. 2), so |R| = |C| + |E_V| + |E_NV| exactly."""
+    """Volumes of Eq. 2 from the voxel sets, counted on the finer of the two grids.
+
+    R finer than H (short stacks): R's voxel centres are mapped into W and classified by
+    H and V, so C, E_V, E_NV partition R's voxels. R coarser (long stacks): C is the
+    H voxels whose centre is in R, so C <= |H| exactly, and the rest of R, |R| - |C|, is
+    split into E_V and E_NV in the proportion of R's centres outside H. Counting C on
+    R's coarse grid instead let C exceed H (chest n = 10: 1.015 > 1.005 m^3).
+    Then A = |H| + |R| - |C| >= max(|H|, |R|) and sum_i w_i = 1."""
     c = R.points() @ T_WB[:3, :3].T + T_WB[:3, 3]
     masks = eq2_masks(np.ones(len(c), dtype=bool), H.contains(c), in_visual_field(body, c))
     dv = R.pitch ** 3
     vol = {"H": H.volume, "R": len(c) * dv,
            **{k: float(np.count_nonzero(masks[k])) * dv for k in PARTS}}
+    if R.pitch > H.pitch and len(c):
+        h = H.points()
+        T_BW = np.linalg.inv(T_WB)
+        vol["C"] = float(np.count_nonzero(R.contains(h @ T_BW[:3, :3].T + T_BW[:3, 3]))) \
+            * H.pitch ** 3
+        vol["C"] = min(vol["C"], vol["R"])
+        out = np.count_nonzero(masks["E_V"]) + np.count_nonzero(masks["E_NV"])
+        share = np.count_nonzero(masks["E_V"]) / out if out else 0.0
+        vol["E_V"] = (vol["R"] - vol["C"]) * share
+        vol["E_NV"] = (vol["R"] - vol["C"]) * (1.0 - share)
     vol["A"] = vol["H"] + vol["R"] - vol["C"]
     return vol
 
@@ -156,39 +177,105 @@ def robot_set(specs: Sequence[ModuleSpec], resolution: int, pose_samples: int,
     return robot_chain(specs, resolution, pose_samples, progress)[len(specs) - 1]
 
 
+_WEARER_LOCKS: dict[tuple, threading.Lock] = {}
+_WEARER_LOCKS_GUARD = threading.Lock()
+
+
+def _wearer_key(body, placement: str, specs: Sequence[ModuleSpec], R: Occupancy) -> str:
+    return cache.content_key("wearer", {
+        "body": body.model_dump(mode="json"), "placement": placement,
+        "geometry": [module_geometry(s) for s in specs],
+        "grid": [R.origin.tolist(), R.pitch, list(R.shape), R.count],
+        "samples": wearer.SAMPLES, "min_samples": wearer.MIN_SAMPLES,
+        "body_pitch": wearer.BODY_PITCH})
+
+
+def body_exclusions(body, placement: str, chain_specs: Sequence[ModuleSpec],
+                    grids: dict) -> dict:
+    """The voxels to drop from each R of ``grids`` (key -> (k, R of chain_specs[:k])) for
+    the wearer's body (srlplan.workspace.wearer), cached per (placement, stack, grid)."""
+    chain_specs = list(chain_specs)
+    keys = {key: _wearer_key(body, placement, chain_specs[:k], R) for key, (k, R) in grids.items()}
+    with _WEARER_LOCKS_GUARD:
+        lock = _WEARER_LOCKS.setdefault((placement, tuple(sorted(keys.values()))), threading.Lock())
+    with lock:
+        out = {}
+        for key, (k, R) in grids.items():
+            data = cache.load(keys[key])
+            if data is not None and "excluded" in data:
+                out[key] = np.unpackbits(data["excluded"], count=R.grid.size).astype(bool) \
+                    .reshape(R.shape)
+        missing = {key: v for key, v in grids.items() if key not in out}
+        if missing:
+            kmax = max(k for k, _ in missing.values())
+            new = wearer.reached_through_body(body, placement_pose(body, placement),
+                                              chain_specs[:kmax], missing)
+            for key, mask in new.items():
+                cache.store(keys[key], {"excluded": np.packbits(mask, axis=None)})
+            out.update(new)
+    return out
+
+
+def prepare_wearer(specs: Sequence[ModuleSpec]) -> None:
+    """Sample the stack's configurations for the wearer's exclusion ahead of the rows."""
+    wearer._samples(tuple(specs), wearer.SAMPLES, 0)
+
+
+def _without(R: Occupancy, excluded: np.ndarray) -> Occupancy:
+    return Occupancy(R.origin, R.pitch, R.grid & ~excluded)
+
+
 def volumetric_workspace_set(body, placement: str, specs: list[ModuleSpec],
                              modules: tuple[str, ...], params: VolumetricParams,
                              levels: dict[str, list[Occupancy]] | None = None,
-                             progress=None) -> WorkspaceSet:
+                             progress=None, chain_specs: Sequence[ModuleSpec] | None = None
+                             ) -> WorkspaceSet:
     """The sets of Eq. 2 with the volumetric method (module docstring).
 
     ``levels`` (optional): precomputed suffix chains {"fine": [...], "coarse": [...]} whose
-    element len(specs) - 1 is R of this stack (a longer homogeneous chain serves every n)."""
+    element len(specs) - 1 is R of this stack (a longer homogeneous chain serves every n);
+    ``chain_specs``: the stack of that chain, so that the wearer's exclusion is computed for
+    every n of it at once. ``params.body_aware``: R and H without the wearer's body
+    (srlplan.workspace.wearer); volumes["R_free"] is then the free arm's |R| (Eq. 2 of the
+    paper)."""
     T = placement_pose(body, placement)
     n = len(specs)
     res = {"fine": params, "coarse": params.coarse()}
 
-    def sets(tag: str) -> tuple[Occupancy, Occupancy]:
+    def free_R(tag: str) -> Occupancy:
         p = res[tag]
-        R = (levels[tag][n - 1] if levels else
-             robot_set(specs, p.robot_resolution, p.pose_samples, progress))
-        return human_set(body, p.human_pitch, p.human_samples), R
+        return (levels[tag][n - 1] if levels else
+                robot_set(specs, p.robot_resolution, p.pose_samples, progress))
+
+    def sets(tag: str, R_free: Occupancy) -> tuple[Occupancy, Occupancy]:
+        p = res[tag]
+        H = human_set(body, p.human_pitch, p.human_samples, params.body_aware)
+        if not params.body_aware:
+            return H, R_free
+        if levels and chain_specs is not None:
+            grids = {(t, k): (k, levels[t][k - 1]) for t in res for k in range(1, len(chain_specs) + 1)}
+            ex = body_exclusions(body, placement, chain_specs, grids)
+        else:
+            ex = body_exclusions(body, placement, specs, {(tag, n): (n, R_free)})
+        return H, _without(R_free, ex[(tag, n)])
 
     key = cache.content_key("volumes", {"body": body.model_dump(mode="json"),
                                         "placement": placement, "params": params.model_dump(),
                                         "geometry": [module_geometry(s) for s in specs]})
     data = cache.load(key)
-    H_f, R_f = sets("fine")
+    R_free_f = free_R("fine")
+    H_f, R_f = sets("fine", R_free_f)
     if data is not None:
         vf, vc, vh = (dict(zip(VOLUME_NAMES, data[k].tolist())) for k in ("fine", "coarse", "hcoarse"))
     else:
-        H_c, R_c = sets("coarse")
+        H_c, R_c = sets("coarse", free_R("coarse"))
         vf = classify_volumes(body, H_f, R_f, T)
         vc = classify_volumes(body, H_f, R_c, T)      # R's resolution halved, same H
         vh = classify_volumes(body, H_c, R_f, T)      # H's resolution halved, same R
         cache.store(key, {k: np.array([v[x] for x in VOLUME_NAMES])
                           for k, v in (("fine", vf), ("coarse", vc), ("hcoarse", vh))})
     vol, err = _combine(vf, vc, vh)
+    vol["R_free"] = R_free_f.volume
     T_BW = np.linalg.inv(T)
 
     def member(name: str, pts: np.ndarray) -> np.ndarray:
