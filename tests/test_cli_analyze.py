@@ -32,7 +32,7 @@ def test_json_is_exactly_one_object(capsys):
     row = data["rows"][0]
     assert set(row) == {"placement", "n", "volumes", "r_e", "r_ev", "r_c", "w_C", "w_EV",
                         "w_ENV", "rel_error"}
-    assert set(row["volumes"]) == {"H", "R", "A", "C", "E_V", "E_NV"}
+    assert set(row["volumes"]) == {"H", "R", "A", "C", "E_V", "E_NV", "R_free"}
     assert {r["placement"] for r in data["rows"]} == {"chest", "back", "leg-front", "leg-side"}
 
 

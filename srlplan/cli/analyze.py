@@ -2,7 +2,8 @@
 
 Options: --body FILE|NAME, --placements a,b,..., --modules 1-10 (a range "a-b",
 a list "1,3,5" or one number), --method volumetric|paper, --json (exactly one
-JSON object on stdout), --plot DIR (fig2b.png, fig2c.png), --view FILE (.html: the
+JSON object on stdout; ``volumes.R_free`` is the free arm's R beside the body-aware
+``R``), --body-blind (the paper's sets, R and H through the wearer), --plot DIR (fig2b.png, fig2c.png), --view FILE (.html: the
 self-contained 3-D page of srlplan.view with every placement and n analysed; .glb: a
 scene of the first placement at the largest n; both draw the volumetric sets). What is
 written is named on stderr. --verify: each volume against the independent numerical-IK
@@ -147,6 +148,7 @@ def analyze_command(
     verify_samples: int = typer.Option(6000, "--verify-samples", help="IK points per set for "
                                        "--verify (the interval shrinks as 1/sqrt; time grows "
                                        "linearly)."),
+    body_blind: bool = typer.Option(False, "--body-blind", help="The paper's body-blind sets: R and H may pass through the wearer (volumetric method)."),
 ) -> None:
     """Workspaces H, R, A, C, E_V, E_NV, ratios r_e, r_ev, r_c and w_i for each placement and n."""
     from srlplan.body import load_body
@@ -179,7 +181,12 @@ def analyze_command(
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        result = analyze(spec, names, ns, method, progress=progress)
+        params = None
+        if method == "volumetric" and body_blind:
+            from srlplan.workspace import VolumetricParams
+
+            params = VolumetricParams(body_aware=False)
+        result = analyze(spec, names, ns, method, params, progress=progress)
         if verify:
             from srlplan.workspace.analysis import verify_result
             from srlplan.workspace.verify import VerifyParams
@@ -191,7 +198,7 @@ def analyze_command(
             pairs = [(p, n) for p in names for n in ns] if _is_html(view) else [(names[0], max(ns))]
             bar.update(task, completed=0, total=len(pairs))
             for i, (p, n) in enumerate(pairs, 1):
-                views.append(workspace_set(spec, p, ("strong",) * n, "volumetric"))
+                views.append(workspace_set(spec, p, ("strong",) * n, "volumetric", params))
                 bar.update(task, completed=i)
     if plot is not None:
         from srlplan.workspace.plots import write_plots
