@@ -17,6 +17,7 @@ from srlplan.planner.evaluate import (Candidate, Evaluator, WorkspaceFn, enumera
                                       rank_key)
 from srlplan.planner.load import LoadedTask
 from srlplan.planner.suggest import suggest
+from srlplan.workspace.wearer import inside_body
 
 
 @dataclass
@@ -41,6 +42,24 @@ class Solution:
                 "suggestions": list(self.suggestions)}
 
 
+INSIDE_SHARE = 0.5
+"""A region with more of its samples inside the wearer's rigid body than this is reported as
+inside the body (the body-aware workspaces exclude it: srlplan.workspace.wearer)."""
+
+
+def regions_inside_body(ev: Evaluator) -> list[tuple[str, float]]:
+    """(name, share) of the regions, at the task's stance, mostly inside the wearer's body."""
+    pts, counts = ev.points_W()
+    inside = inside_body(ev.task.body, pts)
+    out, k = [], 0
+    for region, m in zip(ev.spec.regions, counts):
+        share = float(inside[k:k + m].mean()) if m else 0.0
+        k += m
+        if share > INSIDE_SHARE:
+            out.append((region.name, share))
+    return out
+
+
 def solve(task: LoadedTask, workspace_fn: WorkspaceFn | None = None,
           search: bool = True) -> Solution:
     """Solve one task: rank candidates, pick one, choose autonomy; suggest when infeasible."""
@@ -55,9 +74,13 @@ def solve(task: LoadedTask, workspace_fn: WorkspaceFn | None = None,
     diagnosis: list[str] = []
     suggestions: list[str] = []
     if chosen is None:
+        inside = regions_inside_body(ev)
+        diagnosis += [f"region {name!r} lies inside the wearer's body ({share:.0%} of it): no arm "
+                      "reaches it without passing through the wearer" for name, share in inside]
         for c in infeasible[:3]:
             diagnosis.append(f"{c.label()}: " + "; ".join(c.failures))
-        if search:
+        wearer_frame = {r.name for r in ev.spec.regions if r.frame != "task"}
+        if search and not any(name in wearer_frame for name, _ in inside):
             suggestions = suggest(ev, infeasible)
     return Solution(task=task, candidates=feasible + infeasible, chosen=chosen,
                     suggestions=suggestions, diagnosis=diagnosis)
