@@ -32,27 +32,28 @@ def w(table, p, n, key):
 def test_volumes_obey_the_set_algebra_of_eq2_everywhere(table):
     """Eq. 2 on every row's volumes: C, E_V and E_NV (each counted through its own mask)
     partition R, |C| + |E_V| + |E_NV| = |R|; A = R u H with C = R n H, so
-    |A| = |H| + |R| - |C|, C lies inside both R and H and A contains both.
+    |A| = |H| + |R| - |C|, C lies inside both R and H and A contains both; the body-aware
+    R lies inside the free arm's R_free.
 
-    |C| is counted on R's voxel grid and |H| on H's own, so C inside H holds up to the
-    row's error estimate, not exactly: at chest n = 10 (R's voxels ~4 cm) |C| exceeds
-    |H| by 0.010 m^3 (1 % of |H|, rel_error 2.6 %), and so |A| falls short of |R|."""
+    C is counted on the finer of R's and H's grids (srlplan.workspace.volumetric.
+    classify_volumes), so the inclusions hold exactly on every row. (Counted on R's grid,
+    chest n = 10 had |C| = 1.015 > |H| = 1.005 m^3 and so |A| < |R|.)"""
     for r in table.rows:
         v = r["volumes"]
-        slack = r["rel_error"] * v["R"]     # bounds the row's error estimate of |C|
         assert min(v.values()) >= 0.0
         assert v["C"] + v["E_V"] + v["E_NV"] == pytest.approx(v["R"], rel=1e-9)
         assert v["A"] == pytest.approx(v["H"] + v["R"] - v["C"], rel=1e-9)
         assert v["C"] <= v["R"] * (1 + 1e-9)
-        assert v["C"] <= v["H"] + slack
+        assert v["C"] <= v["H"] * (1 + 1e-9)
         assert v["A"] >= v["H"] * (1 - 1e-9)
-        assert v["A"] >= v["R"] - slack
+        assert v["A"] >= v["R"] * (1 - 1e-9)
+        assert v["R"] <= v["R_free"] * (1 + 1e-9)
         assert r["r_e"] >= r["r_ev"] - 1e-9 >= 1.0 - 1e-6
 
 
 def test_chest(table):
     """Chest (p1): w_C = 1.0 for small n; for n > 4, E_V appears and grows while w_C falls.
-    Deviation: n = 1, 3, 4 give w_C ~0.98, 0.94 and 0.89, not 1.0 (the hands cannot
+    Deviation: n = 1, 3, 4 give w_C ~0.98, 0.95 and 0.89, not 1.0 (the hands cannot
     reach the pocket within ~0.3 m of their own shoulder in front of the sternum; a
     convex hull of H fills it; docs/fidelity.md). n = 2 (the cup scenario) is 1.0."""
     assert w(table, "chest", 2, "w_C") >= 0.98
@@ -67,8 +68,9 @@ def test_chest(table):
 
 def test_back(table):
     """Back (p2): w_ENV = 1.0 for small n, C appears for large n. Deviation: C appears
-    one module earlier than in the paper (w_C ~ 0.05 at n = 6): six modules can curl
-    over the shoulder into H (docs/fidelity.md)."""
+    one module earlier than in the paper (w_C ~ 0.05 at n = 6, with the wearer's body
+    excluded; 0.06 body-blind): six modules can curl over the shoulder into H
+    (docs/fidelity.md)."""
     for n in range(1, 6):
         assert w(table, "back", n, "w_ENV") >= 0.98
     assert w(table, "back", 6, "w_ENV") >= 0.9

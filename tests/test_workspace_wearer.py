@@ -61,7 +61,8 @@ def test_distance_grid_matches_the_exact_distance():
     g = body_distance_grid(body)
     rng = np.random.default_rng(1)
     pts = rng.uniform(g.origin + 0.05, g.origin + g.pitch * np.array(g.shape) - 0.05, (5000, 3))
-    assert np.abs(g.distance(pts) - body_distance(body, pts, RIGID_PARTS)).max() < 0.01
+    err = np.abs(g.distance(pts) - body_distance(body, pts, RIGID_PARTS))
+    assert err.max() < 0.01 and np.percentile(err, 99) < 0.004
 
 
 @pytest.fixture(scope="module")

@@ -308,7 +308,7 @@ def _min_distance(idx: np.ndarray, origin: np.ndarray, pitch: float, spec: Modul
     step = max(1, CHUNK // (2 * K))
     for m0 in range(0, seeds.size, step):
         sel = seeds[m0:m0 + step]
-        d = _trilinear(sdf, pb.coarse_coords(c32[sel]).reshape(-1, 3), curv).reshape(-1, K)
+        d = _trilinear(sdf, pb.coarse_coords(c32[sel]).reshape(-1, 3)).reshape(-1, K)
         k = d.argmin(axis=1)
         best[sel] = d[np.arange(sel.size), k]
         cur[sel] = pb.coarse[k]
@@ -323,8 +323,8 @@ def _min_distance(idx: np.ndarray, origin: np.ndarray, pitch: float, spec: Modul
                 if todo.size == 0:
                     break
                 cand = np.clip(cur[todo, None, :] + length * _STENCIL, 0, F - 1).reshape(-1, 3)
-                dist = _trilinear(sdf, pb.coords(np.repeat(c32[todo], S, axis=0), cand),
-                                  curv).reshape(-1, S)
+                dist = _trilinear(sdf, pb.coords(np.repeat(c32[todo], S, axis=0),
+                                                 cand)).reshape(-1, S)
                 k = dist.argmin(axis=1)
                 dk = dist[np.arange(todo.size), k]
                 better = dk < best[todo]
@@ -336,16 +336,16 @@ def _min_distance(idx: np.ndarray, origin: np.ndarray, pitch: float, spec: Modul
     rest = np.nonzero(~seed)[0]
     if rest.size:
         nn = cKDTree(idx[seeds]).query(idx[rest], k=min(2, seeds.size))[1].reshape(rest.size, -1)
-        vals = np.stack([_trilinear(sdf, pb.coords(c32[rest], cur[seeds[nn[:, j]]]), curv)
+        vals = np.stack([_trilinear(sdf, pb.coords(c32[rest], cur[seeds[nn[:, j]]]))
                          for j in range(nn.shape[1])], axis=1)
         j = vals.argmin(axis=1)
         best[rest] = vals[np.arange(rest.size), j]
         cur[rest] = cur[seeds[nn[np.arange(rest.size), j]]]
         pattern(rest, WARM_STEPS)
     near = np.nonzero(np.abs(best) < np.float32(POLISH * pitch))[0]
-    if near.size:
+    if near.size:   # the second-order term (curv) only here: the search finds the basin
         theta = spec.theta_min + cur[near] * (spec.theta_max - spec.theta_min) / (F - 1)
-        best[near] = _polish(c32[near], theta, spec, inner, curv, best[near])
+        best[near] = _polish(c32[near], theta, spec, inner, curv)
     return best
 
 
@@ -356,7 +356,7 @@ POLISH_ITERS = 8
 
 
 def _polish(c: np.ndarray, theta: np.ndarray, spec: ModuleSpec, inner: Occupancy,
-            curv, best: np.ndarray) -> np.ndarray:
+            curv) -> np.ndarray:
     """Projected gradient descent of d_inner(T(theta)^{-1} c) in the continuous motor
     angles (forward kinematics evaluated directly, finite-difference gradient, step
     halved when it does not improve): the envelope of a union is tangent to the moved
@@ -370,7 +370,7 @@ def _polish(c: np.ndarray, theta: np.ndarray, spec: ModuleSpec, inner: Occupancy
         return _trilinear(inner.sdf, ((q - inner.origin) / inner.pitch).astype(np.float32), curv)
 
     step = np.full(len(c), 0.5 * (hi - lo) / (SEARCH_GRID - 1))
-    cur = best.copy()
+    cur = value(theta)
     eps = 1e-4
     for _ in range(POLISH_ITERS):
         g = np.stack([(value(np.clip(theta + eps * e, lo, hi)) - cur) / eps for e in np.eye(3)],

@@ -105,6 +105,19 @@ def human_set(body, pitch: float, samples: int, body_aware: bool = False) -> Occ
     return occ
 
 
+_POINTS: dict[int, tuple[Occupancy, np.ndarray]] = {}
+
+
+def _points(occ: Occupancy) -> np.ndarray:
+    """occ.points(), memoised for the last few sets (H's million centres serve every row)."""
+    hit = _POINTS.get(id(occ))
+    if hit is None or hit[0] is not occ:
+        if len(_POINTS) >= 4:
+            _POINTS.pop(next(iter(_POINTS)))
+        hit = _POINTS[id(occ)] = (occ, occ.points())
+    return hit[1]
+
+
 def classify_volumes(body, H: Occupancy, R: Occupancy, T_WB: np.ndarray) -> dict[str, float]:
     """Volumes of Eq. 2 from the voxel sets, counted on the finer of the two grids.
 
@@ -120,7 +133,9 @@ def classify_volumes(body, H: Occupancy, R: Occupancy, T_WB: np.ndarray) -> dict
     vol = {"H": H.volume, "R": len(c) * dv,
            **{k: float(np.count_nonzero(masks[k])) * dv for k in PARTS}}
     if R.pitch > H.pitch and len(c):
-        h = H.points()
+        h = _points(H)
+        lo, hi = c.min(0) - R.pitch, c.max(0) + R.pitch       # R's box in W bounds C
+        h = h[np.all((h >= lo) & (h <= hi), axis=1)]
         T_BW = np.linalg.inv(T_WB)
         vol["C"] = float(np.count_nonzero(R.contains(h @ T_BW[:3, :3].T + T_BW[:3, 3]))) \
             * H.pitch ** 3
@@ -255,8 +270,9 @@ def volumetric_workspace_set(body, placement: str, specs: list[ModuleSpec],
         if levels and chain_specs is not None:
             grids = {(t, k): (k, levels[t][k - 1]) for t in res for k in range(1, len(chain_specs) + 1)}
             ex = body_exclusions(body, placement, chain_specs, grids)
-        else:
-            ex = body_exclusions(body, placement, specs, {(tag, n): (n, R_free)})
+        else:   # both resolutions at once: one pass over the sampled configurations
+            ex = body_exclusions(body, placement, specs,
+                                 {(t, n): (n, R_free if t == tag else free_R(t)) for t in res})
         return H, _without(R_free, ex[(tag, n)])
 
     key = cache.content_key("volumes", {"body": body.model_dump(mode="json"),
