@@ -21,10 +21,12 @@ import pytest
 from scipy.spatial import cKDTree
 
 from srlplan.body import load_body, sample_hand_points
+from srlplan.body.collision import TRUNK_PARTS
 from srlplan.errors import SrlplanInputError
 from srlplan.modules.kinematics import arm_transforms
 from srlplan.modules.types import STRONG
 from srlplan.workspace import VolumetricParams, eq2_masks, ratios_from_volumes, workspace_set
+from srlplan.workspace.wearer import inside_body
 
 PARAMS = VolumetricParams()            # the defaults: the sets srlplan answers with
 STACKS = [("chest", 2), ("leg-front", 2), ("back", 2)]   # mostly C, C and E_V, E_NV
@@ -81,8 +83,10 @@ def test_eq2_masks_is_the_papers_truth_table():
         assert {k for k in m if m[k][i]} == expected[tuple(int(x) for x in row)], row
 
 
-def test_every_hand_position_is_in_H_up_to_a_voxel(stacks, hands):
+def test_every_hand_position_is_in_H_up_to_a_voxel(body, stacks, hands):
+    """(H is body-aware: hand positions inside the trunk are not in it.)"""
     pts, _ = hands
+    pts = pts[~inside_body(body, pts, TRUNK_PARTS)]
     ws = stacks["chest", 2][0]
     inside = ws.contains("H", pts)
     assert inside.mean() >= 0.95        # the misses pile up on the shell of the extended arm
