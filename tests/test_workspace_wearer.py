@@ -123,3 +123,19 @@ constraints:
     out = capsys.readouterr().out
     assert rc == 1
     assert "inside the wearer's body" in " ".join(out.split())
+
+
+def test_analyze_body_blind_and_r_free_in_json(tmp_path, capsys, monkeypatch):
+    """--json carries the free arm's R beside the body-aware R; --body-blind gives the
+    paper's sets (R = R_free, H with the trunk)."""
+    import json
+
+    monkeypatch.setenv("SRLPLAN_CACHE_DIR", str(tmp_path))
+    rows = {}
+    for tag, extra in (("aware", []), ("blind", ["--body-blind"])):
+        assert main(["analyze", "--json", "--modules", "5", "--placements", "chest", *extra]) == 0
+        rows[tag] = json.loads(capsys.readouterr().out)["rows"][0]["volumes"]
+    aware, blind = rows["aware"], rows["blind"]
+    assert aware["R"] < aware["R_free"] == pytest.approx(blind["R_free"])
+    assert blind["R"] == pytest.approx(blind["R_free"])
+    assert aware["H"] < blind["H"]
