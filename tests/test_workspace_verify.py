@@ -175,7 +175,9 @@ def test_analyze_verify_json_adds_verified_error_and_keeps_every_key(capsys):
 
     from srlplan.cli.main import main
 
-    argv = ["analyze", "--json", "--modules", "1", "--placements", "chest"]
+    # the reference knows no body: like-for-like with the paper's body-blind sets (the
+    # default H leaves out the trunk, docs/fidelity.md "The wearer's body")
+    argv = ["analyze", "--json", "--modules", "1", "--placements", "chest", "--body-blind"]
     assert main(argv) == 0
     base = json.loads(capsys.readouterr().out)
     assert main(argv + ["--verify", "--verify-samples", "2000"]) == 0
