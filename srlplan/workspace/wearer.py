@@ -36,6 +36,7 @@ from srlplan.body.collision import RIGID_PARTS, TRUNK_PARTS, body_distance
 from srlplan.modules.kinematics import arm_transforms
 from srlplan.modules.types import ModuleSpec
 from srlplan.workspace.occupancy import Occupancy, empty_grid
+from srlplan.workspace.robot import _trilinear
 
 SAMPLES = 40_000
 """Sampled configurations of the whole stack."""
@@ -74,9 +75,20 @@ def _distance_grid(body, parts: tuple[str, ...]) -> Occupancy:
     return Occupancy(occ.origin, BODY_PITCH, sdf <= 0, sdf)
 
 
+GRID_BAND = 0.015
+"""Points whose grid distance is within this of the surface get the exact distance [m]
+(the grid is within 1 cm of it, tested)."""
+
+
 def inside_body(body, pts_W: np.ndarray, parts: tuple[str, ...] = RIGID_PARTS) -> np.ndarray:
-    """Are points (N, 3) in W inside the body's ``parts``? (exact primitive distance)"""
-    return body_distance(body, pts_W, parts) < 0
+    """Are points (N, 3) in W inside the body's ``parts``? The exact primitive distance
+    decides; the distance grid settles every point more than GRID_BAND from the surface."""
+    pts = np.asarray(pts_W, dtype=float).reshape(-1, 3)
+    g = body_distance_grid(body, parts)
+    d = _trilinear(g.sdf, ((pts - g.origin) / g.pitch).astype(np.float32)).astype(float)
+    near = np.nonzero(np.abs(d) < GRID_BAND)[0]
+    d[near] = body_distance(body, pts[near], parts)
+    return d < 0
 
 
 def human_without_trunk(body, H: Occupancy) -> Occupancy:
@@ -153,9 +165,7 @@ def reached_through_body(body, T_WB: np.ndarray, specs: list[ModuleSpec],
                          grids: dict, samples: int = SAMPLES, seed: int = 0) -> dict:
     """For each entry key -> (k, R of specs[:k] in B) of ``grids``: the bool grid of the
     voxels to exclude from that R (inside the rigid body, or reached only through it)."""
-    from scipy import ndimage
-
-    from srlplan.workspace.robot import _trilinear
+    from scipy import ndimage  # lazy: start-up time (as srlplan.workspace.occupancy)
 
     tips, checks = _samples(tuple(specs), samples, seed)
     dist = body_distance_grid(body)
