@@ -77,7 +77,7 @@ def _stats(x: np.ndarray) -> dict[str, float]:
 
 
 def _mount_pose(body: str, placement: str) -> np.ndarray:
-    return np.asarray(load_body(body).placements[placement].pose(), float)
+    return load_body(body).placement_pose(placement, source="<experiment>")
 
 
 def _run(arm: ArmModel, config, hw_options: dict, iface_options: dict, duration: float,

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import re
-import signal
 import socket
 import subprocess
 import sys
@@ -27,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from emulator_proc import Emulator as EmulatorProcess
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -44,23 +44,10 @@ def cup_plan(tmp_path_factory) -> Path:
     return out
 
 
-class Emulator:
-    """`srlplan emulate` in its own process; the pty path is its first line of stdout."""
-
-    def __init__(self, tmp: Path, *extra: str):
-        self.link = tmp / f"robogami-{time.monotonic_ns()}"
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "srlplan", "emulate", "--modules", "2", "--link",
-             str(self.link), "--duration", "120", *extra],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        self.path = self.proc.stdout.readline().strip()
-        assert self.path.startswith("/dev/"), self.proc.stderr.read()
-
-    def stop(self) -> str:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-        _, err = self.proc.communicate(timeout=30)
-        return err
+def Emulator(tmp: Path, *extra: str) -> EmulatorProcess:
+    """A 2-module emulated arm (IMU on unless ``--no-imu``) for up to 120 s."""
+    return EmulatorProcess(tmp / f"robogami-{time.monotonic_ns()}", "--modules", "2", *extra,
+                           duration=120, stop_timeout=30)
 
 
 def _summary(proc) -> dict:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import math
 import re
-import signal
 import subprocess
 import sys
 import time
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from emulator_proc import Emulator as EmulatorProcess
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,23 +36,9 @@ def _modules(plan: Path) -> list[str]:
     return list(yaml.safe_load(plan.read_text())["chosen"]["modules"])
 
 
-class Emulator:
-    """`srlplan emulate` in its own process; the pty path is its first line of stdout."""
-
-    def __init__(self, tmp: Path, kinds: list[str], *extra: str):
-        self.link = tmp / "robogami"
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "srlplan", "emulate", "--kinds", ",".join(kinds),
-             "--link", str(self.link), "--duration", "60", *extra],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        self.path = self.proc.stdout.readline().strip()
-        assert self.path.startswith("/dev/"), self.proc.stderr.read()
-
-    def stop(self) -> str:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-        _, err = self.proc.communicate(timeout=20)
-        return err
+def Emulator(tmp: Path, kinds: list[str], *extra: str) -> EmulatorProcess:
+    """An emulated arm of the module ``kinds`` for up to 60 s."""
+    return EmulatorProcess(tmp / "robogami", "--kinds", ",".join(kinds), *extra)
 
 
 def _run(plan: Path, port: Path, *args: str, timeout: float = 300):

@@ -137,12 +137,8 @@ class ImuOptions(BaseModel):
             return np.asarray(self.mount_pose, dtype=float)
         from srlplan.body import load_body  # the body package owns placements
 
-        body = load_body(self.body)
-        if self.placement not in body.placements:
-            raise SrlplanInputError("<emulate>", "imu.placement",
-                                    f"body {body.name!r} has no placement {self.placement!r}; "
-                                    f"expected one of {', '.join(sorted(body.placements))}")
-        return np.asarray(body.placements[self.placement].pose(), dtype=float)
+        return load_body(self.body).placement_pose(self.placement, source="<emulate>",
+                                                   field="imu.placement")
 
 
 class EmulatorOptions(BaseModel):

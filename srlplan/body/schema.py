@@ -22,6 +22,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
+from srlplan.errors import SrlplanInputError
 from srlplan.geometry import rpy_matrix
 
 #: The paper's four attachment sites (Fig. 2A): name -> paper label.
@@ -290,6 +291,16 @@ class BodySpec(_Strict):
             raise ValueError(f"missing attachment site(s) {', '.join(missing)}; every body needs the "
                              f"paper's four: {', '.join(PAPER_PLACEMENTS)}")
         return v
+
+    def placement_pose(self, placement: str, *, source: str = "<cli>",
+                       field: str = "placement") -> np.ndarray:
+        """T_WB (4x4) of the attachment site ``placement``; SrlplanInputError naming
+        ``source``/``field`` and the sites there are when this body has no such site."""
+        if placement not in self.placements:
+            raise SrlplanInputError(source, field,
+                                    f"body {self.name!r} has no placement {placement!r}; "
+                                    f"expected one of {', '.join(sorted(self.placements))}")
+        return np.asarray(self.placements[placement].pose(), dtype=float)
 
     # --- landmarks derived from the dimensions (W, m) ---------------------------------------
     def eye_position(self) -> np.ndarray:

@@ -425,12 +425,7 @@ class SimArm:
             return T
         from srlplan.body import load_body  # the body package owns placements
 
-        body = load_body(o.body)
-        if arm.placement not in body.placements:
-            raise SrlplanInputError("<hw-opt>", "mount_pose",
-                                    f"body {body.name!r} has no placement {arm.placement!r}; "
-                                    f"expected one of {', '.join(sorted(body.placements))}")
-        return np.asarray(body.placements[arm.placement].pose(), dtype=float)
+        return load_body(o.body).placement_pose(arm.placement, source="<hw-opt>", field="mount_pose")
 
     def activate(self) -> JointState:
         """Power on: the command is set to the measured state so nothing jumps."""
