@@ -207,14 +207,8 @@ def vector(v, n: int, name: str) -> np.ndarray:
     return a
 
 
-class Task:
-    """A term of the objective (Pink: ``Task``).
-
-    ``name`` is the key of its residual in ``StepInfo.task_errors``; ``build`` returns its
-    :class:`TaskTerm`; ``fill`` writes its parameter slots each tick; ``active`` says
-    whether its residual is reported this tick; ``reset`` runs when the controller
-    restarts from a measured state.
-    """
+class _Unit:
+    """What tasks and limits share: the configuration, the stack and the parameter slots."""
 
     name: str = ""
 
@@ -230,6 +224,16 @@ class Task:
         sym = params.take(slot, k)
         self.slots[key] = params.slots[slot]
         return sym
+
+
+class Task(_Unit):
+    """A term of the objective (Pink: ``Task``).
+
+    ``name`` is the key of its residual in ``StepInfo.task_errors``; ``build`` returns its
+    :class:`TaskTerm`; ``fill`` writes its parameter slots each tick; ``active`` says
+    whether its residual is reported this tick; ``reset`` runs when the controller
+    restarts from a measured state.
+    """
 
     def build(self, ctx: Context, params: Params) -> TaskTerm:
         raise NotImplementedError
@@ -303,24 +307,11 @@ class LimitRows:
     error: object = None
 
 
-class Limit:
+class Limit(_Unit):
     """A constraint of the QP (Pink: ``Limit``): ``build`` returns its :class:`LimitRows`;
     ``fill`` (for limits with per-tick parameters) writes them and returns the names of
     the rows in use, or None when the names are the static ones; ``failure`` turns the
     limit's residual into a reason to reject the tick (None: accept)."""
-
-    name: str = ""
-
-    def __init__(self, config: ControllerConfig, specs: list[ModuleSpec]):
-        self.config = config
-        self.specs = specs
-        self.slots: dict[str, slice] = {}
-
-    def _take(self, params: Params, key: str, k: int):
-        slot = f"{type(self).__name__}.{key}"
-        sym = params.take(slot, k)
-        self.slots[key] = params.slots[slot]
-        return sym
 
     def build(self, ctx: Context, params: Params) -> LimitRows:
         raise NotImplementedError
