@@ -178,6 +178,8 @@ def test_udp_over_loopback_good_then_stale():
     ('{{"t": {t}, "quat_wxyz": [1, 0, 0, 0], "status": "lost"}}', "lost"),
     ('{{"t": {t}, "quat_wxyz": [1, 0, 0, 0], "extra": 1}}', "unknown keys"),
     ("{{" + " " * 2000 + "}}", "bytes"),
+    # an integer too large for a float: a refused sample, not an OverflowError out of the loop
+    ('{{"t": {t}, "quat_wxyz": [1, 0, 0, ' + "9" * 400 + ']}}', "finite"),
 ])
 def test_udp_implausible_datagrams_are_faults(bad, word):
     port = _free_port()

@@ -50,7 +50,9 @@ def parse_datagram(data: bytes) -> tuple[float, np.ndarray, np.ndarray | None, s
     if len(data) > MAX_DATAGRAM:
         raise ValueError(f"datagram of {len(data)} bytes (at most {MAX_DATAGRAM})")
     try:
-        obj = json.loads(data.decode("utf-8"), parse_constant=_no_constants)
+        # parse_int=float: an integer too large for a float becomes inf (refused below as
+        # not finite) instead of an OverflowError out of the loop
+        obj = json.loads(data.decode("utf-8"), parse_constant=_no_constants, parse_int=float)
     except (UnicodeDecodeError, ValueError) as exc:
         raise ValueError(f"not a JSON object: {exc}") from None
     if not isinstance(obj, dict):
