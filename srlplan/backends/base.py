@@ -37,6 +37,9 @@ HARDWARE_CAPABILITIES: dict[str, str] = {
     "simulated": "gets the loop's dt, a lockstep or wall clock and the plan's mount pose "
                  "(options dt, clock, mount_pose) unless the user set them; may run faster "
                  "than real time (--no-realtime)",
+    "mount_imu": "reports the IMU on the arm's base plate: subscribe_imu(rate_hz) after "
+                 "configure, imu_sample() -> (t on the JointState.t clock, MOUNT_IMU) | None "
+                 "(the board-imu observer)",
 }
 #: Capabilities an interface backend may declare.
 INTERFACE_CAPABILITIES: dict[str, str] = {

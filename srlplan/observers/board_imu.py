@@ -1,10 +1,10 @@
 """``board-imu``: the IMU on the arm's base plate, read by the controller board and sent
 over the serial link (MOUNT_IMU, docs/protocol.md; e.g. a BNO055 or an ICM-20948).
 
-Needs a hardware backend that speaks it (``robogami-serial``: ``subscribe_imu``,
-``imu_sample``). Sample times are on the joint state's device clock, so the age of
-the newest sample at the tick's ``JointState.t`` is measured without the host's
-scheduling in it. A sample the board does not mark OK, a stale, non-unit or
+Needs a hardware backend that declares the ``mount_imu`` capability
+(``robogami-serial``: ``subscribe_imu``, ``imu_sample``). Sample times are on the joint
+state's device clock, so the age of the newest sample at the tick's ``JointState.t`` is
+measured without the host's scheduling in it. A sample the board does not mark OK, a stale, non-unit or
 backwards one is a fault that holds the arm.
 """
 
@@ -42,8 +42,7 @@ class BoardImuObserver:
                              unknown="unknown option (board-imu takes rate_hz, max_age_s, "
                                      "norm_tolerance)")
         hw = context.hardware
-        if not callable(getattr(hw, "subscribe_imu", None)) or \
-                not callable(getattr(hw, "imu_sample", None)):
+        if "mount_imu" not in getattr(hw, "capabilities", frozenset()):   # declared, not probed
             name = getattr(hw, "name", type(hw).__name__)
             raise SrlplanInputError(context.source, "observer",
                                     f"board-imu needs a board that reports its IMU "

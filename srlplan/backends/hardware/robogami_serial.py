@@ -88,7 +88,7 @@ class RobogamiSerial:
     """HardwareBackend for the Robogami Third Arm's Arduino Due over pyserial."""
 
     name = "robogami-serial"
-    capabilities: frozenset[str] = frozenset()
+    capabilities: frozenset[str] = frozenset({"mount_imu"})
     MAX_EVENTS = 1000
 
     def __init__(self, **options):
