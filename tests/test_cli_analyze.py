@@ -91,6 +91,21 @@ def test_bad_input_exit_2_one_message(capsys, argv, where):
     assert len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.parametrize("option, target", [
+    ("--plot", "missing/parent"),          # parent of the folder cannot be made (a file)
+    ("--plot", "a_file"),                  # a file where the folder should be
+    ("--view", "missing/v.html"),
+    ("--view", "missing/v.glb"),
+])
+def test_unwritable_outputs_exit_2_naming_the_option(capsys, tmp_path, option, target):
+    (tmp_path / "a_file").write_text("x")
+    (tmp_path / "missing").write_text("a file, so nothing can be made below it")
+    code, out, err = run(capsys, "analyze", "--modules", "1", "--placements", "chest",
+                         option, str(tmp_path / target))
+    assert code == 2, err
+    assert option in err and "internal error" not in err and "Traceback" not in err
+
+
 def test_incomplete_body_file(capsys, tmp_path):
     bad = tmp_path / "body.yaml"
     bad.write_text("name: broken\ndimensions:\n  stature_m: 1.7\n")

@@ -14,6 +14,7 @@ with one message.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 from pathlib import Path
@@ -25,6 +26,16 @@ from srlplan.cli.main import app
 from srlplan.errors import SrlplanInputError
 
 ALL_PLACEMENTS = "chest,back,leg-front,leg-side"
+
+
+@contextlib.contextmanager
+def _writing(option: str, path: str):
+    """A file-system failure while writing ``path`` is bad input on ``option`` (exit 2)."""
+    try:
+        yield
+    except OSError as exc:
+        raise SrlplanInputError("<cli>", option, f"cannot write {path}: "
+                                f"{exc.strerror or exc}") from None
 
 
 def parse_modules(text: str, max_n: int) -> list[int]:
@@ -170,6 +181,10 @@ def analyze_command(
     if view is not None and not view.lower().endswith((".glb", ".html", ".htm")):
         raise SrlplanInputError("<cli>", "--view", f"unsupported view file {view!r}; expected a "
                                 ".glb or .html path")
+    if view is not None and Path(view).is_dir():
+        raise SrlplanInputError("<cli>", "--view", f"{view} is a directory; expected a file path")
+    if plot is not None and Path(plot).exists() and not Path(plot).is_dir():
+        raise SrlplanInputError("<cli>", "--plot", f"{plot} is a file; expected a folder")
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -203,22 +218,25 @@ def analyze_command(
     if plot is not None:
         from srlplan.workspace.plots import write_plots
 
-        paths = write_plots(result, plot)
+        with _writing("--plot", plot):
+            paths = write_plots(result, plot)
         typer.echo("figures written: " + ", ".join(str(p) for p in paths), err=True)
     if views and _is_html(view):
         from srlplan.view.page import write_page
         from srlplan.view.scene import workspace_scene
 
         first = f"{names[0]}/{max(ns)}"
-        write_page(view, workspace_scene(spec, views, f"srlplan analyze: body {spec.name}",
-                                         selected=first))
+        with _writing("--view", view):
+            write_page(view, workspace_scene(spec, views, f"srlplan analyze: body {spec.name}",
+                                             selected=first))
         typer.echo(f"3-D view written: {view} (placements {', '.join(names)} x n = "
                    f"{modules}, strong modules, volumetric sets; opens at {names[0]}, "
                    f"n = {max(ns)}; a self-contained page, open it in a browser)", err=True)
     elif views:
         from srlplan.workspace.plots import write_view
 
-        write_view(views[0], view)
+        with _writing("--view", view):
+            write_view(views[0], view)
         typer.echo(f"3-D view written: {view} ({names[0]}, n = {max(ns)}, strong modules)",
                    err=True)
     if as_json:
