@@ -349,6 +349,7 @@ def fondue_stir(*, body: str = "average", servo: dict | None = None, turns: floa
 def _png(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    # lazy: start-up time: matplotlib (~0.5 s) loads only when a figure is drawn
     import matplotlib.pyplot as plt
 
     plt.close(fig)
@@ -357,9 +358,11 @@ def _png(fig) -> bytes:
 
 def cup_figure(result: ExperimentResult) -> bytes:
     """PNG like Fig. 5B/C: torso angle and end-effector angle against time."""
+    # lazy: start-up time: matplotlib (~0.5 s) loads only when a figure is drawn
     import matplotlib
 
     matplotlib.use("Agg")
+    # lazy: as above; pyplot only after the Agg backend is chosen
     import matplotlib.pyplot as plt
 
     s = result.series
@@ -390,9 +393,11 @@ def cup_figure(result: ExperimentResult) -> bytes:
 
 def fondue_figure(result: ExperimentResult) -> bytes:
     """PNG: top view of the reference circle and the end-effector path; error against time."""
+    # lazy: start-up time: matplotlib (~0.5 s) loads only when a figure is drawn
     import matplotlib
 
     matplotlib.use("Agg")
+    # lazy: as above; pyplot only after the Agg backend is chosen
     import matplotlib.pyplot as plt
 
     s = result.series

@@ -28,8 +28,10 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
+from pydantic import ValidationError
 
 from srlplan import plugins
+from srlplan.errors import SrlplanInputError
 from srlplan.modules.arm import ArmModel
 
 #: Capabilities a hardware backend may declare, and what the composition root then does.
@@ -55,10 +57,6 @@ def validate_options(model, options: dict, source: str, *, unknown: str = "unkno
 
     ``unknown``/``missing``: the messages for an unknown and a missing option.
     """
-    from pydantic import ValidationError
-
-    from srlplan.errors import SrlplanInputError
-
     try:
         return model(**options)
     except ValidationError as exc:

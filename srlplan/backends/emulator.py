@@ -51,11 +51,15 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from srlplan.backends import protocol as P
-from srlplan.backends.base import validate_options
+from srlplan.backends.base import JointCommand, validate_options
+from srlplan.backends.hardware.robogami_serial import RobogamiSerial
 from srlplan.backends.hardware.sim import (GRAVITY, JointServoModel, ServoParams, Wearer,
                                            WearerProfile, gravity_function)
+from srlplan.body import load_body
 from srlplan.errors import SrlplanInputError
 from srlplan.geometry import matrix_quat
+from srlplan.modules.arm import ArmModel
+from srlplan.modules.resolve import resolve_modules
 from srlplan.modules.types import motor_limits
 
 FIRMWARE_VERSION = (1 << 16) | (1 << 8) | 0   # 1.1.0 (MOUNT_IMU), same as the firmware sketch
@@ -135,7 +139,6 @@ class ImuOptions(BaseModel):
         """T_WB of the mount on the standing wearer."""
         if self.mount_pose is not None:
             return np.asarray(self.mount_pose, dtype=float)
-        from srlplan.body import load_body  # the body package owns placements
 
         return load_body(self.body).placement_pose(self.placement, source="<emulate>",
                                                    field="imu.placement")
@@ -230,7 +233,6 @@ class DeviceEmulator:
     def __init__(self, **options):
         self.options = validate_options(EmulatorOptions, options, "<emulate>")
         o = self.options
-        from srlplan.modules.resolve import resolve_modules
 
         specs = resolve_modules(o.modules, source="<emulate>")
         self.n = 3 * len(specs)
@@ -844,9 +846,6 @@ def fault_drill(kind: str, modules: tuple[str, ...] = ("strong", "strong"), *,
     """
     if kind not in FAULT_KINDS:
         raise ValueError(f"unknown fault {kind!r}; expected one of {', '.join(FAULT_KINDS)}")
-    from srlplan.backends.base import JointCommand
-    from srlplan.backends.hardware.robogami_serial import RobogamiSerial
-    from srlplan.modules.arm import ArmModel
 
     emu = DeviceEmulator(modules=list(modules))
     emu._rng = np.random.default_rng(seed)
@@ -929,8 +928,6 @@ def fault_drill(kind: str, modules: tuple[str, ...] = ("strong", "strong"), *,
 def _inject(kind: str, emu: DeviceEmulator, hw) -> float:
     """Start fault ``kind``; return its onset (time.monotonic())."""
     if kind == "out_of_range":
-        from srlplan.backends.base import JointCommand
-
         bad = 0.5 * (emu.theta_min + emu.theta_max)
         bad[1] = emu.theta_max[1] + 0.2          # 11 deg past the upper limit
         t0 = time.monotonic()

@@ -38,8 +38,8 @@ __all__ = [
 
 
 def __getattr__(name):
-    # trimesh (imported by .mesh) costs ~1 s; load it only when a mesh is asked for
     if name in ("body_mesh", "body_parts"):
+        # lazy: start-up time: trimesh (imported by .mesh, ~1 s) only when a mesh is asked for
         from srlplan.body import mesh
 
         return getattr(mesh, name)

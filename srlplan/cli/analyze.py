@@ -22,8 +22,10 @@ from typing import Optional
 
 import typer
 
+from srlplan.cli.files import check_file_kind
 from srlplan.cli.main import app
-from srlplan.errors import SrlplanInputError
+from srlplan.cli.tables import fits, stdout_console
+from srlplan.errors import SrlplanInputError, printable
 
 ALL_PLACEMENTS = "chest,back,leg-front,leg-side"
 
@@ -86,11 +88,9 @@ _RATIOS = ("r_e", "r_ev", "r_c", "w_C", "w_EV", "w_ENV")
 def _table(result) -> None:
     """The table at the console's width: one table of volumes and ratios when it fits,
     else a table of volumes above a table of ratios (``--json`` has everything)."""
+    # lazy: start-up time: rich loads only when this command prints a table
     from rich.table import Table
     from rich.text import Text
-
-    from srlplan.cli.tables import fits, stdout_console
-    from srlplan.errors import printable
 
     console = stdout_console()
     title = printable(f"Augmentation analysis: body {result.body}, method {result.method}")
@@ -122,11 +122,9 @@ def _table(result) -> None:
 
 def _verified_table(result) -> None:
     """Signed error of each volume against the IK reference, with its interval."""
+    # lazy: start-up time: rich loads only when this command prints a table
     from rich.table import Table
     from rich.text import Text
-
-    from srlplan.cli.tables import stdout_console
-    from srlplan.errors import printable
 
     conf = result.verification["params"]["confidence"]
     t = Table(title=Text(f"Verified error [%] vs the independent IK reference, +- its {conf:.0%} "
@@ -162,6 +160,7 @@ def analyze_command(
     body_blind: bool = typer.Option(False, "--body-blind", help="The paper's body-blind sets: R and H may pass through the wearer (volumetric method)."),
 ) -> None:
     """Workspaces H, R, A, C, E_V, E_NV, ratios r_e, r_ev, r_c and w_i for each placement and n."""
+    # lazy: start-up time: every command module is imported at start; this one's loads when run
     from srlplan.body import load_body
     from srlplan.workspace import MAX_MODULES, METHODS, analyze, workspace_set
 
@@ -173,8 +172,6 @@ def analyze_command(
                                 "expected 100..1000000 IK points per set")
     ns = parse_modules(modules, MAX_MODULES)
     if Path(body).is_file():
-        from srlplan.cli.files import check_file_kind
-
         check_file_kind(body, ("body",), "analyze --body")
     spec = load_body(body)
     names = parse_placements(placements, spec)
@@ -186,6 +183,7 @@ def analyze_command(
     if plot is not None and Path(plot).exists() and not Path(plot).is_dir():
         raise SrlplanInputError("<cli>", "--plot", f"{plot} is a file; expected a folder")
 
+    # lazy: start-up time: rich loads only when this command prints a table
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     with Progress(TextColumn("analyze"), BarColumn(), TextColumn("{task.completed}/{task.total}"),

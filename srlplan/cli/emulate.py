@@ -15,6 +15,7 @@ from pathlib import Path
 
 import typer
 
+from srlplan.cli.files import check_file_kind
 from srlplan.cli.main import app
 from srlplan.errors import SrlplanInputError
 
@@ -61,12 +62,12 @@ def emulate(
                                    help="Seconds after the host's first ENABLE to inject --fault."),
 ) -> None:
     """Emulate the arm's controller board on a pty (prints the port path)."""
+    # lazy: start-up time: every command module is imported at start; this one's loads when run
     from srlplan.backends.emulator import DeviceEmulator, JoystickScript
     from srlplan.backends.hardware.sim import WearerProfile
     from srlplan.io import load_model
 
     if plan is not None:
-        from srlplan.cli.files import check_file_kind
         from srlplan.planner.plan import load_plan
 
         if kinds or modules is not None:

@@ -15,6 +15,7 @@ from pathlib import Path
 import typer
 
 from srlplan.cli.main import app
+from srlplan.errors import SrlplanInputError
 
 
 class ExperimentName(str, Enum):
@@ -46,8 +47,8 @@ def experiment(
                                   "(no ground truth: measured on its encoders and IMU)."),
 ) -> None:
     """Run an experiment on the simulated arm and wearer and print its figures."""
+    # lazy: start-up time: every command module is imported at start; this one's loads when run
     from srlplan import experiments as ex
-    from srlplan.errors import SrlplanInputError
     from srlplan.io import atomic_write_bytes
 
     # Found before the run, not after it: an output that is a directory is bad input.

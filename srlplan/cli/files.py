@@ -71,6 +71,7 @@ def expect_kind(path: str | Path, data: Any, expected: tuple[str, ...], command:
 
 def check_file_kind(path: str | Path, expected: tuple[str, ...], command: str) -> None:
     """Read ``path`` (YAML) and :func:`expect_kind` it; read errors are located errors."""
+    # lazy: start-up time: every command module is imported at start; this one's loads when run
     from srlplan.io import read_yaml
 
     data, _ = read_yaml(path)

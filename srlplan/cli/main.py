@@ -6,8 +6,10 @@ message on stderr and exit code 2 (never a traceback).
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
+from importlib.metadata import version
 
 import typer
 
@@ -22,8 +24,6 @@ app = typer.Typer(no_args_is_help=True, add_completion=False, rich_markup_mode=N
 
 def _version(value: bool) -> None:
     if value:
-        from importlib.metadata import version
-
         typer.echo(f"srlplan {version('srlplan')}")
         raise typer.Exit(0)
 
@@ -42,8 +42,6 @@ _COMMANDS = ("analyze", "solve", "schema", "run", "experiment", "emulate", "plug
 
 
 def _register() -> None:
-    import importlib
-
     for name in _COMMANDS:
         try:
             importlib.import_module(f"srlplan.cli.{name}")
@@ -56,6 +54,7 @@ def _usage_error_types() -> tuple[type[BaseException], ...]:
     """Click's exception base class: typer >= 0.16 vendors its own copy of click,
     older typer uses click itself."""
     try:
+        # lazy: optional dependency: typer >= 0.16 vendors click, older typer uses click itself
         from typer._click.exceptions import ClickException
     except ImportError:
         from click import ClickException

@@ -45,6 +45,7 @@ def plugins_command(
     if as_json:
         typer.echo(json.dumps({"plugins": [r.as_dict() for r in records]}, indent=2))
     else:
+        # lazy: start-up time: rich loads only when this command prints a table
         from rich.console import Console
         from rich.markup import escape
         from rich.table import Table

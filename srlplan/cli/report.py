@@ -10,6 +10,7 @@ from typing import Optional
 import typer
 
 from srlplan.cli.main import app
+from srlplan.errors import SrlplanInputError
 
 
 @app.command("report")
@@ -20,7 +21,7 @@ def report_command(
                                             "beside the log (run.jsonl -> run.report.html)."),
 ) -> None:
     """Write a self-contained HTML report of a run log."""
-    from srlplan.errors import SrlplanInputError
+    # lazy: start-up time: every command module is imported at start; this one's loads when run
     from srlplan.io import atomic_write_text
     from srlplan.view.report import read_log, run_report
 

@@ -21,7 +21,9 @@ from pathlib import Path
 
 import typer
 
+from srlplan.cli.files import check_file_kind
 from srlplan.cli.main import app
+from srlplan.errors import SrlplanInputError
 
 
 @app.command()
@@ -60,10 +62,9 @@ def run(
     plan.yaml: plan.run.jsonl, about 0.3 MB per second of loop time); --log FILE
     writes it elsewhere, --no-log not at all. The summary's last line says where.
     """
+    # lazy: start-up time: every command module is imported at start; this one's loads when run
     from srlplan.compose import hardware_class, parse_options, run_plan
     from srlplan.control.runtime import EXIT_CODES
-    from srlplan.errors import SrlplanInputError
-    from srlplan.cli.files import check_file_kind
 
     check_file_kind(plan, ("plan",), "run")
 

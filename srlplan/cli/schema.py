@@ -7,6 +7,7 @@ import json
 import typer
 
 from srlplan.cli.main import app
+from srlplan.errors import SrlplanInputError
 
 _KINDS = ("task", "plan", "day")
 
@@ -16,9 +17,8 @@ def schema_command(
     kind: str = typer.Argument(..., help="task | plan | day"),
 ) -> None:
     """Print the JSON Schema of a task, plan or day file."""
-    from srlplan.errors import SrlplanInputError
-
     if kind == "task":
+        # lazy: start-up time: every command module is imported at start; this one's loads when run
         from srlplan.planner.schema import task_json_schema as fn
     elif kind == "day":
         from srlplan.planner.schema import day_json_schema as fn

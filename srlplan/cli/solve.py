@@ -27,14 +27,17 @@ per-task object>]}``.
 from __future__ import annotations
 
 import json
+import sys
+import tempfile
 from pathlib import Path
 from typing import Optional
 
 import typer
 
+from srlplan.cli.files import expect_kind
 from srlplan.cli.main import app
 from srlplan.cli.tables import fit_table, stdout_console as _console
-from srlplan.errors import printable
+from srlplan.errors import SrlplanInputError, printable
 
 
 MAX_ROWS = 12
@@ -47,8 +50,6 @@ def _pct(v: float | None) -> str:
 
 def _write(out: Path, fn) -> None:
     """Run a writer; a file-system failure is bad input on --out (exit 2), not a traceback."""
-    from srlplan.errors import SrlplanInputError
-
     try:
         fn()
     except OSError as exc:
@@ -59,10 +60,9 @@ def _write(out: Path, fn) -> None:
 def _with_status(fn, quiet: bool):
     """Run ``fn`` under a spinner on stderr when it is a terminal (a cold cache takes
     seconds: the workspace engine computes R and H once, then reads them)."""
-    import sys
-
     if quiet or not sys.stderr.isatty():
         return fn()
+    # lazy: start-up time: rich loads only when this command prints a table
     from rich.console import Console
 
     with Console(stderr=True).status("solving (workspaces are computed once, then cached)"):
@@ -93,6 +93,7 @@ _SOLVE_COLUMNS = (
 
 
 def _candidate_table(sol, shown, console):
+    # lazy: start-up time: rich loads only when this command prints a table
     from rich import box
     from rich.table import Table
     from rich.text import Text
@@ -120,6 +121,7 @@ def _candidate_table(sol, shown, console):
 
 def _stacked(sol, shown, console) -> None:
     """One block of lines per candidate, for terminals too narrow for the table."""
+    # lazy: start-up time: rich loads only when this command prints a table
     from rich.text import Text
 
     spec = sol.task.spec
@@ -140,6 +142,7 @@ def _stacked(sol, shown, console) -> None:
 
 def _lines(parts) -> object:
     """Rich Text from (text, style) parts; user strings are never read as markup."""
+    # lazy: start-up time: rich loads only when this command prints a table
     from rich.text import Text
 
     out = Text()
@@ -151,6 +154,7 @@ def _lines(parts) -> object:
 
 
 def _print_solution(sol, explain: bool, console) -> None:
+    # lazy: start-up time: rich and the planner load only when this command prints
     from rich.panel import Panel
     from rich.text import Text
 
@@ -187,6 +191,7 @@ def _print_solution(sol, explain: bool, console) -> None:
 
 def _verdict(sol) -> tuple[str, list[tuple[str, str | None]]]:
     """The plan and why (or why not and what to change), as (text, style) lines."""
+    # lazy: start-up time: the planner loads only when this command runs
     from srlplan.planner.regions import BORDERLINE_BAND
 
     tol = sol.task.spec.constraints.coverage_tolerance
@@ -256,6 +261,7 @@ _REGION_COLUMNS = (
 
 
 def _explain(sol, console) -> None:
+    # lazy: start-up time: rich and the planner load only when this command prints
     from rich.table import Table
     from rich.text import Text
 
@@ -325,6 +331,7 @@ _DAY_COLUMNS = (
 
 
 def _print_day(dp, sols, console) -> None:
+    # lazy: start-up time: rich loads only when this command prints a table
     from rich.table import Table
     from rich.text import Text
 
@@ -384,13 +391,12 @@ def solve_command(
                                                "placement, 3-D view)."),
 ) -> None:
     """Choose placement, module stack and level of autonomy for a task (paper Eq. 4)."""
-    from srlplan.errors import SrlplanInputError
+    # lazy: start-up time: every command module is imported at start; this one's loads when run
     from srlplan.io import read_yaml
     from srlplan.planner.load import is_day_file, load_task_data
 
     if out is not None and out.is_dir():
         raise SrlplanInputError("<cli>", "--out", f"{out} is a directory; expected a file path")
-    from srlplan.cli.files import expect_kind
 
     if report is not None and (report.is_dir() or report.suffix.lower() not in (".html", ".htm")):
         raise SrlplanInputError("<cli>", "--report", f"{report}: expected an .html file path")
@@ -402,6 +408,7 @@ def solve_command(
     if day or is_day_file(data):
         _solve_day(path, as_json, out, (data, root))
         return
+    # lazy: start-up time: every command module is imported at start; this one's loads when run
     from srlplan.planner.solver import solve
 
     loaded = load_task_data(data, root, str(path), path.parent)
@@ -415,6 +422,7 @@ def solve_command(
     if as_json:
         typer.echo(json.dumps(sol.to_json()))
     else:
+        # lazy: start-up time: rich loads only when this command prints a table
         from rich.text import Text
 
         console = _console()
@@ -430,8 +438,7 @@ def solve_command(
 def _write_report(sol, path: Path, report: Path) -> None:
     """The HTML report of one solved task (srlplan.view.report): with the Fig. 2B/2C plots of
     the chosen placement (or the best candidate's) over n = 1..10 and the plan's 3-D page."""
-    import tempfile
-
+    # lazy: start-up time: every command module is imported at start; this one's loads when run
     from srlplan.io import atomic_write_text
     from srlplan.view.report import solve_report
     from srlplan.workspace import analyze
@@ -459,6 +466,7 @@ def _write_report(sol, path: Path, report: Path) -> None:
 
 
 def _solve_day(path: Path, as_json: bool, out: Optional[Path], parsed) -> None:
+    # lazy: start-up time: every command module is imported at start; this one's loads when run
     from srlplan.planner.day import plan_day
     from srlplan.planner.load import load_day
     from srlplan.planner.solver import solve

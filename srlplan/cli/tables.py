@@ -7,6 +7,9 @@ built from :func:`srlplan.errors.printable`, never as markup.
 
 from __future__ import annotations
 
+import os
+import sys
+
 FULL_WIDTH = 120
 """Width of the console when stdout is a pipe or a file and $COLUMNS is not set."""
 
@@ -14,9 +17,7 @@ FULL_WIDTH = 120
 def stdout_console():
     """Console on stdout. Width: $COLUMNS when set, else the terminal's; a pipe or a file
     without $COLUMNS gets FULL_WIDTH (the full tables)."""
-    import os
-    import sys
-
+    # lazy: start-up time: rich loads only when this command prints a table
     from rich.console import Console
 
     cols = os.environ.get("COLUMNS", "")
@@ -26,6 +27,7 @@ def stdout_console():
 
 def fits(console, renderable) -> bool:
     """Whether ``renderable`` prints at its natural width within the console's width."""
+    # lazy: start-up time: rich loads only when this command prints a table
     from rich.measure import Measurement
 
     # measured as if the console were unbounded (a table's measure is clamped to the width)

@@ -11,7 +11,9 @@ from typing import Optional
 
 import typer
 
+from srlplan.cli.files import check_file_kind
 from srlplan.cli.main import app
+from srlplan.errors import SrlplanInputError
 
 
 @app.command("view")
@@ -22,9 +24,8 @@ def view_command(
                                             "beside the plan."),
 ) -> None:
     """Write a self-contained 3-D page of a plan (no network needed to open it)."""
+    # lazy: start-up time: every command module is imported at start; this one's loads when run
     from srlplan.body import load_body
-    from srlplan.cli.files import check_file_kind
-    from srlplan.errors import SrlplanInputError
     from srlplan.planner.plan import load_plan
     from srlplan.view.page import write_page
     from srlplan.view.scene import plan_scene

@@ -30,8 +30,10 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from srlplan.errors import SrlplanInputError
+from srlplan.io import validate
 from srlplan.modules.arm import ArmModel
-from srlplan.modules.types import ModuleSpec
+from srlplan.modules.legs import hinge_limits
+from srlplan.modules.types import ModuleSpec, motor_limits
 
 Vec3 = tuple[float, float, float]
 
@@ -284,8 +286,6 @@ def fold_limits(hinge: HingeLimits, spec: ModuleSpec) -> tuple[float, float]:
     """The fold range (lo, hi) [rad] of ``spec``'s mid-joints under ``hinge``: the
     configured ``min_deg``/``max_deg`` where given, else
     :func:`srlplan.modules.legs.hinge_limits`. Used by the QP rows and the safety filter."""
-    from srlplan.modules.legs import hinge_limits
-
     lim = hinge_limits(spec)
     lo = math.radians(hinge.min_deg) if hinge.min_deg is not None else lim.mid[0]
     hi = math.radians(hinge.max_deg) if hinge.max_deg is not None else lim.mid[1]
@@ -400,8 +400,6 @@ def joint_limit_arrays(config: "ControllerConfig"):
     no-load speed times ``velocity_scale``; a: ``acceleration``. Shared by the
     QP bounds and the safety filter, so both enforce the same numbers.
     """
-    from srlplan.modules.types import motor_limits
-
     jl = config.constraints.joint_limits
     m = math.radians(jl.margin_deg)
     lo, hi, v = motor_limits(config.arm.specs())
@@ -460,7 +458,7 @@ def check_solver_options(plugin: str, options: dict) -> None:
     """Refuse options the plugin does not know or values it would reject (ValueError, one
     line). Top level: the plugin's own options (casadi.conic_options) with their types;
     nested dictionaries: :data:`SOLVER_SUB_OPTIONS`."""
-    import casadi as ca  # the schema needs casadi only for a plan that sets solver options
+    import casadi as ca  # lazy: start-up time: casadi only for a plan that sets solver options
 
     known = {name: ca.conic_option_type(plugin, name) for name in ca.conic_options(plugin)}
     if len(options) > 64:
@@ -672,7 +670,6 @@ def default_controller_config(arm: ArmModel, autonomy: Literal["manual", "autono
         if payload > 0.1:
             base = cons.get("joint_limits", {}).get("velocity_scale", JointLimits().velocity_scale)
             cons["joint_limits"] = {"velocity_scale": 0.75 * base}
-    from srlplan.io import validate
 
     return validate(ControllerConfig, {"arm": arm.model_dump(), "autonomy": autonomy,
                                        "tasks": tasks, "constraints": cons}, "<task_hints>")

@@ -26,9 +26,12 @@ import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from srlplan.backends.base import JointCommand, JointState
+from srlplan.control.config import fold_limits, joint_limit_arrays
+from srlplan.modules.kinematics import CasadiOps
 from srlplan.modules.legs import hinge_constraints
 from srlplan.modules.types import ModuleSpec, motor_limits
 
@@ -119,8 +122,6 @@ class SafetyFilter:
         """Limits from a ``ControllerConfig``: the same numbers the QP's bounds use
         (:func:`srlplan.control.config.joint_limit_arrays`: motor range less the margin,
         no-load speed times the velocity scale, the acceleration limit) and its dt."""
-        from srlplan.control.config import fold_limits, joint_limit_arrays
-
         lo, hi, v, a = joint_limit_arrays(config)
         specs = config.arm.specs()
         hinge = config.constraints.hinge_limits
@@ -236,10 +237,6 @@ def _hinge_function(spec: ModuleSpec, fold: tuple[float, float] | None = None):
     """CasADi function theta (3,) -> the 9 hinge constraints of ``spec`` (legs.py) with the
     fold range ``fold`` (None: the module's default), compiled once per (type, range);
     ``.map(N)`` evaluates N modules in one call."""
-    import casadi as ca
-
-    from srlplan.modules.kinematics import CasadiOps
-
     th = ca.SX.sym("theta", 3)
     g = hinge_constraints((th[0], th[1], th[2]), spec, CasadiOps(), mid=fold)
     return ca.Function("hinge_g", [th], [ca.vertcat(*g)])

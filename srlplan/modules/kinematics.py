@@ -55,6 +55,7 @@ class CasadiOps:
     """The same maths on CasADi SX/MX scalars."""
 
     def __init__(self) -> None:
+        # lazy: start-up time: casadi (~0.3 s) only for the symbolic path, never for numpy
         import casadi as ca
 
         self._ca = ca

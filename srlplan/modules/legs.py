@@ -51,6 +51,7 @@ from srlplan.modules.types import ModuleSpec
 def _atan2(ops: Any):
     """atan2 for the ops namespace (kinematics.py's ops only carry sin/cos/sqrt)."""
     if isinstance(ops, CasadiOps):
+        # lazy: start-up time: casadi (~0.3 s) only for the symbolic path, never for numpy
         import casadi as ca
 
         return ca.atan2
@@ -281,6 +282,7 @@ def build_leg_model(spec: ModuleSpec) -> LegModel:
     top plate's seats for legs 1 and 2 are frames there too, and the loop
     closures demand that leg k's upper-hinge output coincide with seat k.
     """
+    # lazy: start-up time: pinocchio (~0.5 s) loads only for the leg-level model
     import pinocchio as pin
 
     model = pin.Model()
@@ -352,6 +354,7 @@ def _reference_configuration(lm: LegModel, theta: float) -> np.ndarray:
 def _closure_residual(lm: LegModel, data: Any, q: np.ndarray, with_jacobian: bool):
     """Loop-closure error: log6(seat_k^-1 tip_k) for k = 1, 2 (12,), and its
     Jacobian with respect to q, Jlog6(E) (J_tip - Ad(E^-1) J_seat) in LOCAL."""
+    # lazy: start-up time: pinocchio (~0.5 s) loads only for the leg-level model
     import pinocchio as pin
 
     model = lm.model
@@ -414,6 +417,7 @@ def solve_module_closure(theta3: Sequence[float], spec: ModuleSpec, *,
     Raises:
         RuntimeError: Newton failed to converge (a singular or unreachable state).
     """
+    # lazy: start-up time: pinocchio (~0.5 s) loads only for the leg-level model
     import pinocchio as pin
 
     lm = leg_model if leg_model is not None else build_leg_model(spec)

@@ -49,7 +49,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from srlplan.modules.types import ModuleSpec
+from srlplan.modules.types import BUILTIN_MODULES, ModuleSpec
 
 G = 9.81
 """Gravity [m/s^2]."""
@@ -155,9 +155,8 @@ def calibrate() -> tuple[dict[str, float], list[tuple[tuple[str, ...], float, fl
     Returns:
         ({"k_leg", "tau_hold"}, rows) with rows = (stack, measured kg, model kg).
     """
+    # lazy: start-up time: scipy.optimize (~0.3 s) loads only when the constants are refitted
     from scipy.optimize import least_squares
-
-    from srlplan.modules.types import BUILTIN_MODULES
 
     stacks = [[BUILTIN_MODULES[k] for k in stack] for stack, _ in TAB_S1]
     measured = np.array([kg for _, kg in TAB_S1])
@@ -178,8 +177,6 @@ def calibrate() -> tuple[dict[str, float], list[tuple[tuple[str, ...], float, fl
 
 def tab_s1_comparison() -> list[tuple[tuple[str, ...], float, float, float]]:
     """(stack, measured kg, model kg, relative error) for the three Tab. S1 rows."""
-    from srlplan.modules.types import BUILTIN_MODULES
-
     out = []
     for stack, kg in TAB_S1:
         model = stack_capacity([BUILTIN_MODULES[k] for k in stack])

@@ -13,10 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from srlplan.body import load_body
 from srlplan.errors import SrlplanInputError
-from srlplan.io import read_yaml, validate
+from srlplan.io import _line_of, read_yaml, validate
 from srlplan.planner.regions import check_mesh_file, check_mesh_size
-from srlplan.planner.schema import DaySpec, MeshShape, Region, TaskSpec
+from srlplan.planner.schema import DaySpec, MeshShape, PointsShape, Region, TaskSpec
+from srlplan.plugins import names
 
 
 @dataclass(frozen=True)
@@ -37,8 +39,6 @@ def _body_ref(ref: str, base_dir: Path) -> str | Path:
 
 
 def _line(root, *keys) -> int | None:
-    from srlplan.io import _line_of  # the shared located-line helper
-
     return _line_of(root, tuple(keys))
 
 
@@ -68,8 +68,6 @@ a point, so this bounds a task file to seconds; a larger cloud belongs in a mesh
 
 
 def _check_sizes(spec: TaskSpec, source: str, root) -> None:
-    from srlplan.planner.schema import PointsShape
-
     for i, r in enumerate(spec.regions):
         if isinstance(r.shape, PointsShape) and len(r.shape.points_m) > MAX_POINTS:
             raise SrlplanInputError(source, f"regions.{i}.shape.points_m",
@@ -104,9 +102,6 @@ def _located(source: str, root, loc: tuple, exc: ValueError) -> SrlplanInputErro
 
 def load_task_data(data: Any, root, source: str, base_dir: Path) -> LoadedTask:
     """Validate parsed YAML ``data`` as a task (see :func:`load_task`)."""
-    from srlplan.body import load_body
-    from srlplan.plugins import names
-
     data = _mapping(data, source, root)
     kinds = names("modules")
     body_ref = data.get("body", "average")

@@ -18,12 +18,15 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from srlplan.control.config import ControllerConfig
+from srlplan.control.config import ControllerConfig, default_controller_config
 from srlplan.errors import SrlplanInputError
-from srlplan.io import read_yaml, validate
+from srlplan.io import atomic_write_text, read_yaml, validate
+from srlplan.modules.arm import ArmModel
 from srlplan.planner.load import check_mesh_regions
+from srlplan.planner.regions import region_centre, region_in_wearer, task_to_wearer
 from srlplan.planner.schema import CylinderShape, Region
 
 
@@ -90,8 +93,6 @@ class Plan(_Strict):
 def task_hints(regions_W: list[Region], mount_pose: np.ndarray, base_dir: Path,
                payload_kg: float) -> dict[str, Any]:
     """Controller hints from the wearer-frame regions (keys of control.config.TASK_HINT_KEYS)."""
-    from srlplan.planner.regions import region_centre
-
     hints: dict[str, Any] = {}
     if any(r.orientation is not None for r in regions_W):
         hints["keep_level"] = True
@@ -128,10 +129,6 @@ def _with_orientation(cfg: ControllerConfig, regions_W: list[Region]) -> Control
 
 def build_plan(solution) -> Plan:
     """The plan file of a solved task (``solution.chosen`` must not be None)."""
-    from srlplan.control.config import default_controller_config
-    from srlplan.modules.arm import ArmModel
-    from srlplan.planner.regions import region_in_wearer, task_to_wearer
-
     task = solution.task
     c = solution.chosen
     if c is None:
@@ -164,8 +161,6 @@ class DayPlanFile(_Strict):
 
 
 def _dump(model: BaseModel) -> str:
-    import yaml
-
     return yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False,
                           default_flow_style=None, width=100)
 
@@ -180,8 +175,6 @@ def day_plan_yaml(day: DayPlanFile) -> str:
 
 def write_plan(plan: Plan, path: str | Path) -> None:
     """Write the plan atomically (srlplan.io)."""
-    from srlplan.io import atomic_write_text
-
     atomic_write_text(path, plan_yaml(plan))
 
 

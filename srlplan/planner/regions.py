@@ -97,6 +97,7 @@ def _load_mesh(path: Path):
 
 @functools.lru_cache(maxsize=32)
 def _load_mesh_cached(path: str, mtime_ns: int, size: int):
+    # lazy: start-up time: trimesh (~1 s) loads only when a mesh is built or read
     import trimesh
 
     path = Path(path)

@@ -37,6 +37,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from srlplan.planner.evaluate import Candidate, Evaluator, module_mixes, rank_key
+from srlplan.planner.schema import BoxShape, CylinderShape, MeshShape, PointsShape, SphereShape
 
 EXTRA_MODULES = 2
 SCREEN_SAMPLES = 256
@@ -164,9 +165,6 @@ def _search_stances(ev: Evaluator, mixes: list[tuple[str, ...]]
 
 def _lengths(ev: Evaluator) -> list[tuple[str, float]]:
     """Every length-valued number of the task's regions and stance: (field, value)."""
-    from srlplan.planner.schema import (BoxShape, CylinderShape, MeshShape, PointsShape,
-                                        SphereShape)
-
     out = []
     for i, r in enumerate(ev.spec.regions):
         s, f = r.shape, f"regions.{i}.shape"

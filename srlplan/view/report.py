@@ -214,9 +214,11 @@ def _every(n: int) -> int:
 
 def run_figures(ticks: list[dict], src: str) -> dict[str, bytes]:
     """Joint traces, task errors and safety events over time (matplotlib PNGs)."""
+    # lazy: start-up time: matplotlib (~0.5 s) loads only when a figure is drawn
     import matplotlib
 
     matplotlib.use("Agg")
+    # lazy: as above; pyplot only after the Agg backend is chosen
     import matplotlib.pyplot as plt
 
     t, meas, cmd = _series(ticks, src)

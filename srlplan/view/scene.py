@@ -15,7 +15,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from srlplan.modules.kinematics import arm_transforms, module_mid_joints
+from srlplan.modules.resolve import resolve_modules
 from srlplan.modules.types import ModuleSpec
+from srlplan.planner.regions import region_centre, sample_region
 
 CLASSES = ("C", "E_V", "E_NV")
 CLASS_COLOURS = {"C": "#2a9d8f", "E_V": "#e9c46a", "E_NV": "#e76f51"}  # as fig2b/fig2c
@@ -43,6 +45,7 @@ def quantise(pts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> str:
 
 def body_geometry(body) -> dict:
     """The wearer's collision mesh (srlplan.body.body_mesh) as vertex and face arrays."""
+    # lazy: start-up time: trimesh (~1 s) loads only when a mesh is built or read
     from srlplan.body import body_mesh
 
     mesh = body_mesh(body)
@@ -162,8 +165,6 @@ def configuration(ws, specs: Sequence[ModuleSpec], per_class: int, lo, hi,
 
 def workspace_scene(body, workspaces: Sequence, title: str, selected: str | None = None) -> dict:
     """The page's data for a set of WorkspaceSets of one body (any placements and n)."""
-    from srlplan.modules.resolve import resolve_modules
-
     if not workspaces:
         raise ValueError("no workspace to show")
     per_class = max(200, min(6000, POINT_BUDGET // (len(CLASSES) * len(workspaces))))
@@ -196,8 +197,6 @@ def region_layers(regions, ws, base_dir, samples: int = 600) -> list[dict]:
     Covered means what the plan needs of that region (Eq. 4 and the autonomy rules): a
     collaborative region inside C, a non-collaborative one inside R (both then in A).
     """
-    from srlplan.planner.regions import sample_region
-
     out = []
     for r in regions:
         pts = sample_region(r, base_dir, samples)
@@ -215,9 +214,6 @@ def region_layers(regions, ws, base_dir, samples: int = 600) -> list[dict]:
 
 def plan_scene(plan, body, ws, base_dir) -> dict:
     """The page's data for a plan: its chosen configuration and its regions by coverage."""
-    from srlplan.planner.regions import region_centre
-    from srlplan.modules.resolve import resolve_modules
-
     scene = workspace_scene(body, [ws], f"srlplan plan: {plan.task}")
     if plan.regions:
         target = region_centre(plan.regions[0], base_dir)

@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+import time
 
 from pydantic import BaseModel
 from threadpoolctl import threadpool_limits
@@ -188,9 +189,7 @@ def verify_result(result: AnalysisResult, body, params=None, engine_params=None,
     ``rel_error``); and ``result.verification`` (parameters, the reference volumes of every
     row, the IK's calibration miss rates and the reach drift per set). Works for either
     method: the reference does not depend on it."""
-    import time
-
-    # start-up time: the verifier (scipy.stats, kd-trees) only loads when asked for
+    # lazy: start-up time: the verifier (scipy.stats, kd-trees) only loads when asked for
     from srlplan.workspace.verify import VerifyParams, verify_analysis
 
     params = params or VerifyParams()

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from srlplan.body import SIDES, arm_joint_limits, hand_positions, human_model
+from srlplan.body import JOINTS, SIDES, arm_joint_limits, hand_positions, human_model, joint_name
 from srlplan.workspace.occupancy import Occupancy, close_and_fill, empty_grid, push
 
 
@@ -64,8 +64,6 @@ def shoulder_rotations_and_arc(body, side: str, shoulder_per_axis: int, elbow_sa
 def _shoulder_axes(body, side: str) -> np.ndarray:
     """Unit axes (3, 3) of the three shoulder joints in W, read from the Pinocchio model;
     checks that they are concurrent at the shoulder centre with aligned placements."""
-    from srlplan.body import JOINTS, joint_name
-
     model = human_model(body)
     axes = []
     for k, joint in enumerate(JOINTS[:3]):

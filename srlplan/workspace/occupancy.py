@@ -152,6 +152,7 @@ def mark(occ: Occupancy, pts: np.ndarray) -> None:
 def close_and_fill(grid: np.ndarray, closing: int = 1) -> np.ndarray:
     """The closing rule: a binary closing by ``closing`` 26-neighbourhood steps, then
     filling of enclosed cavities (scipy.ndimage.binary_fill_holes)."""
+    # lazy: start-up time: scipy.ndimage only to compute a voxel set (not to read one)
     from scipy import ndimage
 
     if closing > 0:
@@ -211,6 +212,7 @@ def flat_index(f: np.ndarray, shape: tuple[int, int, int], check: bool = True) -
 def antialiased(occ: Occupancy, sigma: float) -> np.ndarray:
     """The 0/1 occupancy blurred by a Gaussian of ``sigma`` voxels (float32): its 1/2 level
     is a smooth surface through the voxel staircase (scipy.ndimage.gaussian_filter)."""
+    # lazy: start-up time: scipy.ndimage only to compute a voxel set (not to read one)
     from scipy import ndimage
 
     field = occ.grid.astype(np.float32)

@@ -15,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from srlplan.errors import SrlplanInputError
 from srlplan.io import atomic_write_bytes, atomic_write_text
+from srlplan.modules.resolve import resolve_modules
 
 COLOURS = {"C": "#2a9d8f", "E_V": "#e9c46a", "E_NV": "#e76f51"}
 
@@ -34,9 +36,11 @@ def _save(fig, path: Path) -> None:
 
 def write_plots(result, out_dir: str | Path) -> list[Path]:
     """Write fig2b.png and fig2c.png into ``out_dir``; returns their paths."""
+    # lazy: start-up time: matplotlib (~0.5 s) loads only when a figure is drawn
     import matplotlib
 
     matplotlib.use("Agg")
+    # lazy: as above; pyplot only after the Agg backend is chosen
     import matplotlib.pyplot as plt
 
     out_dir = Path(out_dir)
@@ -96,6 +100,7 @@ def write_view(ws, path: str | Path) -> Path:
 
     ``.glb``: a trimesh scene; ``.html``: a self-contained page (trimesh's viewer).
     """
+    # lazy: start-up time: trimesh (~1 s) loads only when a mesh is built or read
     import trimesh
 
     from srlplan.body import body_mesh
@@ -111,7 +116,6 @@ def write_view(ws, path: str | Path) -> Path:
             cloud = trimesh.PointCloud(pts, colors=np.tile(rgb + [255], (len(pts), 1)))
             scene.add_geometry(cloud, node_name=name, geom_name=name)
     # the arm at its nominal pose: every module extended, a straight segment along z_B
-    from srlplan.modules.resolve import resolve_modules
 
     length = sum(s.max_length for s in resolve_modules(ws.modules))
     axis = trimesh.creation.cylinder(radius=0.03, segment=[[0, 0, 0], [0, 0, length]])
@@ -126,8 +130,6 @@ def write_view(ws, path: str | Path) -> Path:
 
         atomic_write_text(path, scene_to_html(scene))
     else:
-        from srlplan.errors import SrlplanInputError
-
         raise SrlplanInputError("<cli>", "--view", f"unsupported view file {path.name!r}; "
                                                    "expected a .glb or .html path")
     return path

@@ -112,6 +112,7 @@ def module_reaches(spec: ModuleSpec, pts: np.ndarray) -> np.ndarray:
 def voxel_distance(grid: np.ndarray, pitch: float) -> np.ndarray:
     """Signed distance estimate (float32, metres, > 0 outside) at the voxel centres of a
     0/1 grid: half-way between a centre and the nearest centre of the other kind."""
+    # lazy: start-up time: scipy.ndimage only to compute a voxel set (not to read one)
     from scipy import ndimage
 
     d_in = ndimage.distance_transform_edt(grid)
@@ -291,6 +292,7 @@ def _min_distance(idx: np.ndarray, origin: np.ndarray, pitch: float, spec: Modul
     seeds' poses and search with WARM_STEPS. Centres within POLISH voxels of the zero
     level are polished in continuous angles (:func:`_polish`). A centre more than DEEP
     voxels inside is settled early; its value is then only an upper bound."""
+    # lazy: start-up time: scipy.spatial only to compute a voxel set (not to read one)
     from scipy.spatial import cKDTree
 
     sdf = inner.sdf
@@ -420,6 +422,7 @@ def compose(inner: Occupancy, spec: ModuleSpec, resolution: int,
     ``pose_samples``: the face grid of the candidate's push (:func:`module_poses`, interior
     (pose_samples + 1) // 2); the signed distance does not depend on it beyond the band
     it locates (module docstring)."""
+    # lazy: start-up time: scipy.ndimage only to compute a voxel set (not to read one)
     from scipy import ndimage
 
     poses = module_poses(spec, pose_samples, (pose_samples + 1) // 2)

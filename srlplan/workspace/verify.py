@@ -45,6 +45,7 @@ follow by the delta method on the joint covariance.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -861,8 +862,6 @@ def verify_analysis(body, placements: Sequence[str], ns: Sequence[int], specs,
     and H are each sampled once; every row then maps R's sample into W and classifies it
     by H (IK) and V (Eq. 2). Seeded: the same call gives the same numbers. Two worker
     threads (numpy releases the GIL in the array work)."""
-    from concurrent.futures import ThreadPoolExecutor
-
     params = params or VerifyParams()
     ns = sorted(set(int(n) for n in ns))
     h_chains = human_chains(body)

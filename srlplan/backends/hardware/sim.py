@@ -32,15 +32,19 @@ the latency and the noise are our estimates, not published figures.
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from typing import Literal
 
+import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from srlplan.backends.base import JointCommand, JointState, validate_options
+from srlplan.body import load_body
 from srlplan.errors import HardwareFault, SrlplanInputError
 from srlplan.modules.arm import ArmModel
+from srlplan.modules.kinematics import CasadiOps, module_transform
 from srlplan.modules.types import ModuleSpec, motor_limits
 
 FloatOrList = float | list[float]
@@ -324,10 +328,6 @@ def gravity_function(specs: list[ModuleSpec], payload_kg: float = 0.0):
     tau = sum_i m_i J_i^T g_B with J_i = d c_i / d theta and g_B the gravity vector
     in the arm base frame [m/s^2].
     """
-    import casadi as ca
-
-    from srlplan.modules.kinematics import CasadiOps, module_transform
-
     ops = CasadiOps()
     n = len(specs)
     th = ca.SX.sym("theta", 3 * n)
@@ -423,7 +423,6 @@ class SimArm:
             if T.shape != (4, 4) or not np.all(np.isfinite(T)):
                 raise SrlplanInputError("<hw-opt>", "mount_pose", "expected a finite 4x4 matrix")
             return T
-        from srlplan.body import load_body  # the body package owns placements
 
         return load_body(o.body).placement_pose(arm.placement, source="<hw-opt>", field="mount_pose")
 
@@ -474,8 +473,6 @@ class SimArm:
     def _advance(self) -> None:
         o = self.options
         if o.clock == "wall":
-            import time
-
             now = time.monotonic()
             dt = o.dt if self._wall_last is None else now - self._wall_last
             self._wall_last = now

@@ -147,6 +147,7 @@ class KeyboardInterface:
                                         "standard input, which is closed or not a file; run "
                                         "from a terminal or pipe keys in") from None
         if os.isatty(self._fd):
+            # lazy: optional dependency: termios and tty exist on POSIX only
             import termios
             import tty
 
@@ -209,6 +210,7 @@ class KeyboardInterface:
 
     def deactivate(self) -> None:
         if self._saved_tty is not None and self._fd is not None:
+            # lazy: optional dependency: termios and tty exist on POSIX only
             import termios
 
             try:
