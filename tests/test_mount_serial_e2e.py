@@ -16,6 +16,7 @@ and the repeat must pass the same checks.
 from __future__ import annotations
 
 import json
+import os
 import re
 import socket
 import subprocess
