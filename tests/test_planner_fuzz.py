@@ -63,8 +63,9 @@ def _check(rc, out, err):
     else:
         d = json.loads(out, parse_constant=_no_nan)   # strict JSON: no NaN / Infinity
         assert (d["chosen"] is None) == (rc == 1)
-        if rc == 1:
-            assert d["suggestions"]
+        if rc == 1:   # infeasible: a change that works, or the reason no change can work
+            inside = [m for m in d["diagnosis"] if "lies inside the wearer's body" in m]
+            assert d["suggestions"] or inside, d["diagnosis"]
 
 
 @settings(max_examples=30, **SETTINGS)

@@ -16,7 +16,7 @@ from srlplan.planner.solver import solve
 TASKS = Path(__file__).resolve().parents[1] / "tasks"
 
 # the documented --json object (docs/tasks.md, srlplan/cli/solve.py), exactly
-TOP_KEYS = {"task", "chosen", "candidates", "suggestions"}
+TOP_KEYS = {"task", "chosen", "candidates", "suggestions", "diagnosis"}
 CHOSEN_KEYS = {"placement", "n", "modules", "autonomy", "rule", "borderline"}
 CANDIDATE_KEYS = {"placement", "n", "modules", "feasible", "coverage_TC_in_C",
                   "coverage_T_in_A", "coverage_TNC_in_R", "coverage_TNC_in_ENV",
@@ -45,7 +45,7 @@ def test_paper_scenarios(capsys, name, placement, n, autonomy, rule):
     assert (c["placement"], c["n"], c["autonomy"]) == (placement, n, autonomy)
     assert c["rule"].startswith(rule)
     assert len(c["modules"]) == n
-    assert d["suggestions"] == []
+    assert d["suggestions"] == [] and d["diagnosis"] == []
     assert set(d) == TOP_KEYS and set(c) == CHOSEN_KEYS
     for cand in d["candidates"]:
         assert set(cand) == CANDIDATE_KEYS

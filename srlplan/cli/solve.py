@@ -12,7 +12,8 @@ one (``--day`` insists on it). Exit codes: 0 plan found, 1 no feasible plan
                      "payload_capacity_kg", "payload_safety_factor", "payload_allowed_kg",
                      "payload_margin_kg", "w_C", "w_EV", "w_ENV",
                      "borderline": [condition, ...]}],
-     "suggestions": [str]}
+     "suggestions": [str],
+     "diagnosis": [str]}          # why nothing is feasible (empty when a plan was chosen)
 
 (``borderline`` lists the conditions whose coverage lies within
 ``srlplan.planner.regions.BORDERLINE_BAND`` of the tolerance.)

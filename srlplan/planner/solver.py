@@ -39,7 +39,7 @@ class Solution:
                       "borderline": c.borderline}
         return {"task": self.task.spec.name, "chosen": chosen,
                 "candidates": [c.to_json() for c in self.candidates],
-                "suggestions": list(self.suggestions)}
+                "suggestions": list(self.suggestions), "diagnosis": list(self.diagnosis)}
 
 
 INSIDE_SHARE = 0.5
