@@ -65,6 +65,10 @@ class MountFeed:
         if not isinstance(reading, MountReading):
             raise HardwareFault(f"observer {self.name!r}: read() returned "
                                 f"{type(reading).__name__}, expected a MountReading")
+        bad = _malformed(reading)
+        if bad:
+            raise HardwareFault(f"observer {self.name!r}: read() returned a MountReading with "
+                                f"{bad}")
         self.last = reading
         if not reading.ok:
             raise HardwareFault(f"observer {self.name}: {reading.status}: {reading.detail}")
@@ -82,3 +86,23 @@ class MountFeed:
         if self.observer is not None and self._configured:   # also releases a socket
             self._configured = False
             self.observer.deactivate()
+
+
+def _malformed(r: MountReading) -> str:
+    """What makes a plugin's reading unusable ('' when it is well formed): the plugin boundary
+    check of docs/plugins.md, so a third-party source can only hold the arm, never crash the loop."""
+    try:
+        t = float(r.t)
+        q = np.asarray(r.quat_wxyz, dtype=float)
+        w = None if r.omega is None else np.asarray(r.omega, dtype=float)
+    except (TypeError, ValueError):
+        return "fields that are not numbers (expected t: float, quat_wxyz: (4,), omega: (3,) | None)"
+    if not np.isfinite(t):
+        return f"t = {t} (expected a finite time)"
+    if q.shape != (4,) or not np.all(np.isfinite(q)):
+        return f"quat_wxyz of shape {q.shape} (expected 4 finite numbers, w first)"
+    if r.ok and abs(float(np.linalg.norm(q)) - 1.0) > 1e-3:
+        return f"a quaternion of norm {float(np.linalg.norm(q)):.4g} (expected a unit quaternion)"
+    if w is not None and (w.shape != (3,) or not np.all(np.isfinite(w))):
+        return f"omega of shape {w.shape} (expected 3 finite numbers or None)"
+    return ""
