@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import coal
 import numpy as np
 import pytest
 
@@ -33,7 +34,6 @@ def test_primitive_distances_agree_with_coal():
     """The analytic distance of every primitive of the wearer against coal's distance
     between the primitive and a point (a 0.1 mm sphere), outside and, for coal's signed
     distance, inside; and the union's sign against the watertight mesh's containment."""
-    coal = pytest.importorskip("coal")
     body = load_body("average")
     rng = np.random.default_rng(0)
     for prim in body_primitives(body):
